@@ -1,0 +1,264 @@
+"""Adaptive RBFNN state-constrained sliding-mode position controller (eqs. 6-12, 22-24; SPEC §4).
+
+World frame, z up (SPEC §1). Per axis i:
+
+    e1 = x1d - x1,  de1 = dx1d - dx1,  s1 = de1 + sigma sat_L(e1)    (limit E_max)
+    H  = 1 if |e1| < E_max else 0                                      (eq. 6)
+    a  = ddx1d + sigma H de1 + Fhat + a1 tanh(a2 s1) + a3 sign(s1)     (eq. 9, f1 dropped)
+    u1 = m_nom (a + [0, 0, g])                                         (gravity fed forward)
+
+then T, phid, thetad from u1 and psid by
+:func:`controller_fmu.laws.common.thrust_and_angles` with T_min = 0.1 m_nom g.
+Fhat = W^T Phi(xbar) is the RBF network of :mod:`controller_fmu.laws.rbf` on
+xbar = [x1d, dx1d, x1, dx1] (12 inputs, world velocity).
+
+Presets (``preset``):
+
+- 0 ``paper``: xbar raw, W, c, rho uniform [-1, 1], a4 = 0.005, a5 = 0.009,
+  a6 = 0.2 (paper §4). This network is inert on the circle: sum Phi ~ 3e-4
+  (median over 500 seeds of its mean along the circle), Fhat ~ 0.
+- 1 ``active``: xbar normalised, (xbar - xbar_offset) / xbar_scale (defaults:
+  the circle's centre and half-range, so the reference spans [-1, 1]), c
+  uniform [-1, 1], W = 0, rho uniform [2, 4], a4 = 5 and the paper's a5 = 0.009,
+  a6 = 0.2 (closed-loop RMS changed by < 3 % for a5, a6 anywhere in 0 ... 2).
+
+``a4``, ``a5``, ``a6`` default to -1, meaning "the preset's value"; any value
+>= 0 overrides the preset. ``adapt`` = 0 freezes W, c and rho.
+
+Timing (SPEC §7): ``step(t, h, u)`` computes the command from the inputs at t
+and the network at t, then advances the network by one explicit Euler step
+over h with the same inputs, and returns the command (held on [t, t + h)).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+from fmu_base.slave import StepError
+
+from .common import (
+    G_DEFAULT,
+    POSITION_INPUTS,
+    POSITION_OUTPUTS,
+    check_finite,
+    check_positive,
+    h_gate,
+    params_from,
+    sat_l,
+    sign,
+    thrust_and_angles,
+)
+from .rbf import PRESET_ACTIVE, PRESET_PAPER, PRESETS, RBFNet, draw_initial
+
+N_XBAR = 12
+
+_W = math.pi / 20.0  # the circle's angular rate (SPEC §3)
+#: xbar = [xd yd zd vxd vyd vzd x y z vx vy vz]: centre and half-range of the circle
+XBAR_OFFSET_DEFAULT = (0.0, 0.0, 3.0, 0.0, 0.0, 0.0) * 2
+XBAR_SCALE_DEFAULT = (0.5, 0.5, 2.0, 0.5 * _W, 0.5 * _W, 2.0 * _W) * 2
+
+#: adaptation gains (a4, a5, a6) of each preset
+PRESET_GAINS = {
+    PRESET_PAPER: (0.005, 0.009, 0.2),
+    PRESET_ACTIVE: (5.0, 0.009, 0.2),
+}
+
+_INT_FIELDS = ("n_neurons", "seed", "preset", "adapt")
+_TUPLE_FIELDS = ("xbar_offset", "xbar_scale")
+
+
+@dataclass(frozen=True)
+class ASMCParams:
+    """Parameters of the position controller (SPEC §4, §9 names; paper §4 gains).
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the rule it breaks.
+    """
+
+    sigma_x: float = 2.8
+    sigma_y: float = 1.8
+    sigma_z: float = 3.0
+    a1_x: float = 0.25
+    a1_y: float = 0.25
+    a1_z: float = 20.5
+    a2_x: float = 10.0
+    a2_y: float = 10.0
+    a2_z: float = 1.0
+    a3_x: float = 0.01
+    a3_y: float = 0.01
+    a3_z: float = 0.01
+    a4: float = -1.0
+    a5: float = -1.0
+    a6: float = -1.0
+    E_max: float = 0.5
+    m_nom: float = 1.5
+    g: float = G_DEFAULT
+    n_neurons: int = 9
+    tilt_max: float = 0.5
+    rho_min: float = 0.1
+    seed: int = 0
+    preset: int = PRESET_PAPER
+    adapt: int = 1
+    xbar_offset: tuple = XBAR_OFFSET_DEFAULT
+    xbar_scale: tuple = XBAR_SCALE_DEFAULT
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name in _INT_FIELDS:
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v):
+                    raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be an integer")
+                object.__setattr__(self, f.name, int(v))
+            elif f.name in _TUPLE_FIELDS:
+                try:
+                    t = tuple(float(x) for x in v)
+                except TypeError:
+                    t = ()
+                if len(t) != N_XBAR:
+                    raise ValueError(
+                        f"parameter {f.name}={v!r} is invalid: it must hold {N_XBAR} numbers"
+                    )
+                object.__setattr__(self, f.name, t)
+            else:
+                if isinstance(v, bool) or not isinstance(v, (int, float)):
+                    raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be a number")
+                object.__setattr__(self, f.name, float(v))
+        check_finite(self)
+        check_positive(self, "sigma_x", "sigma_y", "sigma_z", "a2_x", "a2_y", "a2_z")
+        check_positive(self, "a1_x", "a1_y", "a1_z", "a3_x", "a3_y", "a3_z", allow_zero=True)
+        check_positive(self, "E_max", "m_nom", "g", "rho_min", "xbar_scale")
+        for n in ("a4", "a5", "a6"):
+            v = getattr(self, n)
+            if not (v == -1.0 or v >= 0.0):
+                raise ValueError(
+                    f"parameter {n}={v!r} is invalid: it must be >= 0, or -1 for the preset's value"
+                )
+        if not 0.0 < self.tilt_max < 0.5 * math.pi:
+            raise ValueError(
+                f"parameter tilt_max={self.tilt_max!r} is invalid: it must be in (0, pi/2) rad"
+            )
+        if not 1 <= self.n_neurons <= 1000:
+            raise ValueError(
+                f"parameter n_neurons={self.n_neurons!r} is invalid: it must be in 1..1000"
+            )
+        if self.seed < 0:
+            raise ValueError(f"parameter seed={self.seed!r} is invalid: it must be >= 0")
+        if self.preset not in PRESETS:
+            raise ValueError(
+                f"parameter preset={self.preset!r} is invalid: it must be 0 (paper) or 1 (active)"
+            )
+        if self.adapt not in (0, 1):
+            raise ValueError(f"parameter adapt={self.adapt!r} is invalid: it must be 0 or 1")
+
+    def adaptation_gains(self) -> tuple[float, float, float]:
+        """Effective (a4, a5, a6): each -1 replaced by the preset's value."""
+        pre = PRESET_GAINS[self.preset]
+        own = (self.a4, self.a5, self.a6)
+        return tuple(p if v == -1.0 else v for v, p in zip(own, pre, strict=True))
+
+
+class ASMCLaw:
+    """The adaptive constrained SMC position law (law contract of :mod:`fmu_base.slave`).
+
+    Parameters
+    ----------
+    params : ASMCParams
+    """
+
+    INPUTS = POSITION_INPUTS
+    #: SPEC §9 outputs, then the RBF estimate used for the command (extra, for reports)
+    OUTPUTS = (*POSITION_OUTPUTS, "Fhat_x", "Fhat_y", "Fhat_z")
+
+    def __init__(self, params: ASMCParams):
+        p = params
+        self.params = p
+        self._sigma = (p.sigma_x, p.sigma_y, p.sigma_z)
+        self._a1 = (p.a1_x, p.a1_y, p.a1_z)
+        self._a2 = (p.a2_x, p.a2_y, p.a2_z)
+        self._a3 = (p.a3_x, p.a3_y, p.a3_z)
+        self._a456 = p.adaptation_gains()
+        self._adapt = bool(p.adapt)
+        self._normalise = p.preset == PRESET_ACTIVE
+        self._off = p.xbar_offset
+        self._scale = p.xbar_scale
+        self._t_min = 0.1 * p.m_nom * p.g
+        W, c, rho = draw_initial(p.n_neurons, N_XBAR, p.preset, p.seed, p.rho_min)
+        self.net = RBFNet(W, c, rho, p.rho_min)
+        self.F_hat = (0.0, 0.0, 0.0)
+
+    # -- law contract ---------------------------------------------------------
+    def initial_outputs(self, t0: float):
+        """Hover command at t0: (m_nom g, 0, 0) and Fhat = 0 (no input seen yet)."""
+        return (self.params.m_nom * self.params.g, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+    def xbar(self, u) -> list:
+        """Network input [x1d, dx1d, x1, dx1] from the inputs, normalised for the active preset."""
+        xb = [u[0], u[1], u[2], u[3], u[4], u[5], u[12], u[13], u[14], u[15], u[16], u[17]]
+        if self._normalise:
+            xb = [(a - o) / k for a, o, k in zip(xb, self._off, self._scale)]  # noqa: B905
+        return xb
+
+    def step(self, t: float, h: float, u):
+        """Command from the inputs and network at t, then one Euler step of the adaptation.
+
+        Returns
+        -------
+        (T, phid, thetad, Fhat_x, Fhat_y, Fhat_z) : tuple of float
+        """
+        L = self.params.E_max
+        F = self.net.estimate(self.xbar(u))
+        if not all(map(math.isfinite, F)):  # pragma: no cover - needs a diverged network
+            raise StepError(f"RBF estimate Fhat={F} is not finite")
+        a = [0.0, 0.0, 0.0]
+        th = [0.0, 0.0, 0.0]
+        tanh = math.tanh
+        for i in range(3):
+            e = u[i] - u[12 + i]
+            de = u[3 + i] - u[15 + i]
+            sg = self._sigma[i]
+            s = de + sg * sat_l(e, L)
+            ti = tanh(self._a2[i] * s)
+            th[i] = ti
+            a[i] = (
+                u[6 + i] + sg * h_gate(e, L) * de + F[i] + self._a1[i] * ti
+                + self._a3[i] * sign(s)
+            )  # fmt: skip
+        p = self.params
+        m = p.m_nom
+        T, phid, thetad = thrust_and_angles(
+            m * a[0], m * a[1], m * (a[2] + p.g), u[9], self._t_min, p.tilt_max
+        )
+        if self._adapt:
+            a4, a5, a6 = self._a456
+            self.net.adapt(h, th[0], th[1], th[2], a4, a5, a6)
+        self.F_hat = F
+        return (T, phid, thetad, F[0], F[1], F[2])
+
+    def get_state(self) -> dict:
+        """W, c, rho (JSON lists) and the last Fhat."""
+        st = self.net.get_state()
+        st["F_hat"] = list(self.F_hat)
+        return st
+
+    def set_state(self, state: dict):
+        self.net.set_state(state)
+        self.F_hat = tuple(float(x) for x in state.get("F_hat", (0.0, 0.0, 0.0)))
+
+    # -- diagnostics ----------------------------------------------------------
+    def sliding(self, u):
+        """(e1, de1, s1, H) per axis for the inputs ``u``; no state change (tests, reports)."""
+        out = []
+        L = self.params.E_max
+        for i in range(3):
+            e = u[i] - u[12 + i]
+            de = u[3 + i] - u[15 + i]
+            out.append((e, de, de + self._sigma[i] * sat_l(e, L), h_gate(e, L)))
+        return out
+
+
+def make_law(params: dict) -> ASMCLaw:
+    """Law from an FMU parameter dict (names as in :class:`ASMCParams`)."""
+    return ASMCLaw(params_from(ASMCParams, params))

@@ -1,0 +1,82 @@
+"""Position backstepping (BS) baseline on the nominal double integrator (SPEC §6).
+
+Per world axis, the nominal model is ẍ = a (the desired acceleration, realised through
+u1 = m_nom·(a + [0, 0, g]); drag and d1 are unknown to the controller). Backstepping:
+
+1. z1 = xd − x, V1 = z1²/2. With the virtual velocity α = ẋd + c1·z1 and
+   z2 = α − ẋ, ż1 = ẋd − ẋ = z2 − c1·z1, so V̇1 = −c1·z1² + z1·z2.
+2. ż2 = ẍd + c1·ż1 − a. With V = V1 + z2²/2,
+   V̇ = −c1·z1² + z2·(z1 + ẍd + c1·ż1 − a). Choosing
+
+       a = ẍd + c1·(ẋd − ẋ) + z1 + c2·z2
+
+   gives V̇ = −c1·z1² − c2·z2² < 0 (exponential stability of (z1, z2) = 0).
+
+In error terms this is a PD with feedforward, a = ẍd + (1 + c1·c2)·e + (c1 + c2)·ė,
+whose error poles are the roots of s² + (c1 + c2)·s + 1 + c1·c2. Defaults c1 = c2 = 2
+(x, y: poles −2 ± i) and c1 = c2 = 3 (z: −3 ± i), the same bandwidths as the PID
+defaults; placeholders for the documented tuning. No internal state.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from .common import (
+    NominalPositionLaw,
+    axis_names,
+    axis_triple,
+    check_finite,
+    check_nominal,
+    check_positive,
+    params_from,
+)
+
+
+@dataclass(frozen=True)
+class PositionBSParams:
+    """Gains and nominal model of the position backstepping law."""
+
+    c1_x: float = 2.0
+    c1_y: float = 2.0
+    c1_z: float = 3.0
+    c2_x: float = 2.0
+    c2_y: float = 2.0
+    c2_z: float = 3.0
+    m_nom: float = 1.5
+    g: float = 9.81
+    tilt_max: float = 0.5
+
+    def __post_init__(self):
+        check_finite(self)
+        check_positive(self, *axis_names("c1"), *axis_names("c2"))
+        check_nominal(self)
+
+
+class PositionBSLaw(NominalPositionLaw):
+    """Backstepping position law (stateless)."""
+
+    def __init__(self, params: PositionBSParams):
+        super().__init__(params)
+        c1 = axis_triple(params, "c1")
+        c2 = axis_triple(params, "c2")
+        # a = ẍd + kp·z1 + kd·ė with kp = 1 + c1 c2, kd = c1 + c2 (same law, fewer flops)
+        self.kp = tuple(1.0 + a * b for a, b in zip(c1, c2, strict=True))
+        self.kd = tuple(a + b for a, b in zip(c1, c2, strict=True))
+
+    def step(self, t, h, u):
+        """Command from the inputs at t (no state to advance)."""
+        xd, yd, zd, vxd, vyd, vzd, axd, ayd, azd, psid, _, _, x, y, z, vx, vy, vz = u
+        kpx, kpy, kpz = self.kp
+        kdx, kdy, kdz = self.kd
+        return self.command(
+            axd + kpx * (xd - x) + kdx * (vxd - vx),
+            ayd + kpy * (yd - y) + kdy * (vyd - vy),
+            azd + kpz * (zd - z) + kdz * (vzd - vz),
+            psid,
+        )
+
+
+def make_law(params: dict) -> PositionBSLaw:
+    """Backstepping law from an FMU parameter dict (law contract)."""
+    return PositionBSLaw(params_from(PositionBSParams, params))

@@ -1,0 +1,1 @@
+"""Shared FMI plumbing bundled into every quadfmu FMU (ports, base slave, bundle guard)."""

@@ -1,0 +1,96 @@
+"""Declare every FMU variable once: name, unit, description and start value.
+
+An FMU script lists its inputs, outputs and parameters as tuples of
+:class:`Var`; :class:`fmu_base.slave.QuadSlave` registers them with
+pythonfmu and the build (``orchestrator.build``) reads the same tuples to
+write units and descriptions into modelDescription.xml, so no variable is
+spelled twice.
+
+Array parameters (``F1[1,1]`` ... ``F1[3,6]``) are declared once with a
+``shape``; :func:`expand` turns them into FMI scalar names (1-based, row
+major) and the law receives them as one flat tuple.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from itertools import product
+
+
+@dataclass(frozen=True)
+class Var:
+    """One FMU variable (or an array of them).
+
+    Parameters
+    ----------
+    name : str
+        FMI name; for arrays the base name (``F1``).
+    unit : str
+        SI unit string (``"m"``, ``"rad/s"``, ``"1"`` for dimensionless).
+    description : str
+        One line for modelDescription.xml.
+    start : float or int or tuple
+        Start value; a tuple (flat, row major) for arrays.
+    type : str
+        ``"Real"`` or ``"Integer"``.
+    shape : tuple of int
+        ``()`` for a scalar, ``(n,)`` or ``(n, m)`` for arrays.
+    interval : bool
+        Outputs only. False: the value after doStep(t_k, h) is a value at
+        t_{k+1} (states, references). True: it describes the interval
+        [t_k, t_{k+1}) (commands held over the step, applied torques, rotor
+        speeds, ``saturated``); the master records it in row k (SPEC §7).
+    """
+
+    name: str
+    unit: str
+    description: str
+    start: float | int | tuple = 0.0
+    type: str = "Real"
+    shape: tuple = ()
+    interval: bool = False
+
+    def __post_init__(self):
+        if self.type not in ("Real", "Integer"):
+            raise ValueError(f"Var {self.name}: type={self.type!r} must be 'Real' or 'Integer'")
+        n = size(self.shape)
+        if self.shape and (not isinstance(self.start, tuple) or len(self.start) != n):
+            raise ValueError(
+                f"Var {self.name}: start must be a tuple of {n} values for shape {self.shape}"
+            )
+
+    def scalar_names(self) -> tuple[str, ...]:
+        """FMI scalar names of this variable (one for a scalar)."""
+        if not self.shape:
+            return (self.name,)
+        ranges = [range(1, d + 1) for d in self.shape]
+        return tuple(f"{self.name}[{','.join(map(str, idx))}]" for idx in product(*ranges))
+
+    def scalar_starts(self) -> tuple:
+        return self.start if self.shape else (self.start,)
+
+
+def size(shape: tuple) -> int:
+    n = 1
+    for d in shape:
+        n *= d
+    return n
+
+
+def expand(variables) -> list[tuple[str, Var, int]]:
+    """Scalar view of declared variables: ``(fmi_name, var, flat_index)``."""
+    out = []
+    for v in variables:
+        for i, name in enumerate(v.scalar_names()):
+            out.append((name, v, i))
+    return out
+
+
+def R(name, unit, description, start=0.0, shape=(), interval=False):
+    """Shorthand for a Real variable."""
+    return Var(name, unit, description, start, "Real", shape, interval)
+
+
+def I(name, description, start=0, unit="1"):  # noqa: E743
+    """Shorthand for an Integer variable."""
+    return Var(name, unit, description, start, "Integer", ())

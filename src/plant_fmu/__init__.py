@@ -1,0 +1,1 @@
+"""The world the controllers act on: quadrotor dynamics and reference trajectories."""
