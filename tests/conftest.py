@@ -1,0 +1,43 @@
+"""Shared fixtures: the FMUs built from the current sources, once per session."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+REPO = Path(__file__).resolve().parent.parent
+DRIVER = REPO / "tests" / "fmu" / "fmu_driver.py"
+DATA = REPO / "tests" / "data"
+
+
+@pytest.fixture(scope="session")
+def built_fmus(tmp_path_factory) -> dict:
+    """Every available FMU built from the working tree into a temp folder: name -> path."""
+    from orchestrator import build
+
+    out = tmp_path_factory.mktemp("fmus")
+    paths = build.build_all(out)
+    return {p.stem: p for p in paths}
+
+
+def drive(fmu: Path, job: dict, tmp: Path, timeout: float = 300) -> dict:
+    """Run one FMU alone in a subprocess that never imports quadfmu (tests/fmu/fmu_driver.py)."""
+    job = dict(job, fmu=str(fmu))
+    jp, op = tmp / "job.json", tmp / "out.npz"
+    jp.write_text(json.dumps(job))
+    proc = subprocess.run([sys.executable, str(DRIVER), str(jp), str(op)], capture_output=True,
+                          text=True, timeout=timeout, cwd=tmp)
+    assert proc.returncode == 0, (
+        f"driver crashed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}"
+    )
+    with np.load(op, allow_pickle=True) as z:
+        res = {k: z[k] for k in z.files}
+    res["stdout"] = proc.stdout
+    res["foreign"] = json.loads(str(res["foreign"]))
+    res["outputs"] = [str(x) for x in res["outputs"]]
+    return res
