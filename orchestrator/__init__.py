@@ -1,0 +1,1 @@
+"""The fmpy master, the build, the experiments and the CLI of quadfmu."""

@@ -1,0 +1,252 @@
+"""Build every quadfmu FMU, deterministically, with a clean modelDescription.
+
+Each FMU is built by pythonfmu from its thin script, then re-packed:
+
+- the bundled code is the same for every FMU: the packages of
+  :data:`fmu_base.bundle.PACKAGES` (``.py`` and ``.json`` files) and
+  ``quadfmu_bundle.txt`` with their digest, checked when an FMU starts;
+- modelDescription.xml gets a GUID derived from the digest, the FMU's name
+  and the build options (no generation time), a unit on every Real
+  variable with ``UnitDefinitions``, a ``DefaultExperiment``, a vendor
+  annotation listing the interval outputs (SPEC §7), and a ModelStructure
+  that declares every output with ``dependencies=""`` both under
+  ``Outputs`` and ``InitialUnknowns`` (no output feeds through);
+- the zip has sorted entries, fixed times and permissions.
+
+A rebuild of unchanged sources is therefore byte-identical, and the
+staleness test is a byte comparison.
+"""
+
+from __future__ import annotations
+
+import importlib
+import io
+import shutil
+import sys
+import tempfile
+import uuid
+import xml.etree.ElementTree as ET
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmu_base import bundle
+from fmu_base.ports import expand
+
+
+@dataclass(frozen=True)
+class FmuSpec:
+    """Where an FMU's script lives: ``package.module`` and the class name."""
+
+    name: str
+    module: str
+
+    @property
+    def package(self) -> str:
+        return self.module.split(".")[0]
+
+    @property
+    def script_name(self) -> str:
+        return self.module.split(".")[-1]
+
+
+FMUS = (
+    FmuSpec("QuadrotorPlant", "plant_fmu.quadrotor_plant"),
+    FmuSpec("Trajectory", "plant_fmu.trajectory_fmu"),
+    FmuSpec("PositionASMC", "controller_fmu.position_asmc"),
+    FmuSpec("AttitudeMFISMC", "controller_fmu.attitude_mfismc"),
+    FmuSpec("PositionPID", "controller_fmu.position_pid"),
+    FmuSpec("PositionBS", "controller_fmu.position_bs"),
+    FmuSpec("PositionSMC", "controller_fmu.position_smc"),
+    FmuSpec("AttitudePID", "controller_fmu.attitude_pid"),
+)
+
+BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
+DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "10", "stepSize": "0.001"}
+ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+
+
+def available() -> tuple[FmuSpec, ...]:
+    """The FMUs whose script exists in this source tree."""
+    out = []
+    for spec in FMUS:
+        if importlib.util.find_spec(spec.module) is not None:
+            out.append(spec)
+    return tuple(out)
+
+
+def source_dirs() -> list[Path]:
+    return bundle.loaded_package_dirs()
+
+
+def stage_bundle(dest: Path) -> tuple[list[Path], str]:
+    """Copy the bundled packages into ``dest``; return their dirs and digest."""
+    dirs = []
+    for src in source_dirs():
+        target = dest / src.name
+        for rel, path in bundle.package_files(src):
+            out = dest / rel
+            out.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copyfile(path, out)
+        dirs.append(target)
+    digest = bundle.digest_dirs(dirs)
+    return dirs, digest
+
+
+def _slave_class(spec: FmuSpec):
+    module = importlib.import_module(spec.module)
+    return getattr(module, spec.name)
+
+
+def rewrite_model_description(xml_bytes: bytes, cls, spec: FmuSpec, digest: str) -> bytes:
+    """Post-process pythonfmu's modelDescription.xml (see the module docstring)."""
+    root = ET.fromstring(xml_bytes)
+    root.set("guid", "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, _guid_seed(spec, digest))) + "}")
+    root.attrib.pop("generationDateAndTime", None)
+    root.set("generationTool", f"quadfmu build (pythonfmu {_pythonfmu_version()})")
+    if cls.DESCRIPTION:
+        root.set("description", cls.DESCRIPTION)
+
+    declared = {}
+    for group in (cls.INPUTS, cls.OUTPUTS, cls.PARAMETERS):
+        for name, var, _ in expand(group):
+            declared[name] = var
+    units = sorted({v.unit for v in declared.values() if v.type == "Real"})
+
+    # children in the FMI 2.0 order
+    cosim = root.find("CoSimulation")
+    for tag in ("UnitDefinitions", "DefaultExperiment", "VendorAnnotations"):
+        for el in root.findall(tag):
+            root.remove(el)
+    idx = list(root).index(cosim) + 1
+    unit_defs = ET.Element("UnitDefinitions")
+    for u in units:
+        ET.SubElement(unit_defs, "Unit", {"name": u})
+    root.insert(idx, unit_defs)
+    mv = root.find("ModelVariables")
+    mv_idx = list(root).index(mv)
+    root.insert(mv_idx, ET.Element("DefaultExperiment", DEFAULT_EXPERIMENT))
+    vendor = ET.Element("VendorAnnotations")
+    tool = ET.SubElement(vendor, "Tool", {"name": "quadfmu"})
+    interval = " ".join(v.name for v in cls.OUTPUTS if v.interval)
+    ET.SubElement(tool, "Timing", {"interval": interval, "bundle": digest})
+    root.insert(mv_idx + 1, vendor)
+
+    outputs = []
+    for i, sv in enumerate(mv.findall("ScalarVariable"), start=1):
+        name = sv.get("name")
+        var = declared.get(name)
+        if var is None:
+            raise RuntimeError(f"{spec.name}: variable {name} is registered but not declared")
+        real = sv.find("Real")
+        if real is not None:
+            real.set("unit", var.unit)
+        if not sv.get("description"):
+            sv.set("description", var.description)
+        if sv.get("causality") == "output":
+            outputs.append(i)
+
+    for el in root.findall("ModelStructure"):
+        root.remove(el)
+    ms = ET.SubElement(root, "ModelStructure")
+    if outputs:
+        out_el = ET.SubElement(ms, "Outputs")
+        for i in outputs:
+            ET.SubElement(out_el, "Unknown", {"index": str(i), "dependencies": ""})
+        init_el = ET.SubElement(ms, "InitialUnknowns")
+        for i in outputs:
+            ET.SubElement(init_el, "Unknown", {"index": str(i), "dependencies": ""})
+
+    ET.indent(root, space="  ")
+    return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
+
+
+def _guid_seed(spec: FmuSpec, digest: str) -> str:
+    opts = ",".join(f"{k}={v}" for k, v in sorted(BUILD_OPTIONS.items()))
+    return f"quadfmu:{spec.name}:{digest}:{opts}:{_pythonfmu_version()}"
+
+
+def _pythonfmu_version() -> str:
+    from pythonfmu import __version__
+
+    return __version__
+
+
+def repack(raw: Path, dest: Path, md: bytes) -> None:
+    """Write ``raw``'s entries to ``dest`` sorted, with fixed times and modes."""
+    entries = {}
+    with zipfile.ZipFile(raw) as z:
+        for info in z.infolist():
+            if info.is_dir() or "__pycache__" in info.filename:
+                continue
+            entries[info.filename] = z.read(info)
+    entries["modelDescription.xml"] = md
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w") as z:
+        for name in sorted(entries):
+            zi = zipfile.ZipInfo(name, date_time=ZIP_TIME)
+            zi.compress_type = zipfile.ZIP_DEFLATED
+            zi.external_attr = 0o644 << 16
+            zi.create_system = 3
+            z.writestr(zi, entries[name], compresslevel=9)
+    tmp = dest.with_suffix(".fmu.tmp")
+    tmp.write_bytes(buf.getvalue())
+    tmp.replace(dest)
+
+
+def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
+    """Build one FMU into ``out_dir``; return its path."""
+    from pythonfmu.builder import FmuBuilder
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    cls = _slave_class(spec)
+    with tempfile.TemporaryDirectory(prefix="quadfmu_build_") as tmp:
+        tmp = Path(tmp)
+        stage = tmp / "stage"
+        stage.mkdir()
+        dirs, digest = stage_bundle(stage)
+        (stage / bundle.DIGEST_FILE).write_text(digest + "\n")
+        script = stage / f"{spec.script_name}.py"
+        shutil.copyfile(Path(importlib.import_module(spec.module).__file__), script)
+        raw_dir = tmp / "raw"
+        old_path = list(sys.path)
+        try:
+            raw = FmuBuilder.build_FMU(
+                script,
+                dest=raw_dir,
+                project_files=[*dirs, stage / bundle.DIGEST_FILE],
+                **BUILD_OPTIONS,
+            )
+        finally:
+            sys.path[:] = old_path
+        with zipfile.ZipFile(raw) as z:
+            md = rewrite_model_description(z.read("modelDescription.xml"), cls, spec, digest)
+        dest = out_dir / f"{spec.name}.fmu"
+        repack(Path(raw), dest, md)
+    return dest
+
+
+def build_all(out_dir: Path, names=None, progress=None) -> list[Path]:
+    """Build the FMUs (all available, or those named) into ``out_dir``."""
+    specs = available()
+    if names:
+        known = {s.name: s for s in FMUS}
+        unknown = [n for n in names if n not in known]
+        if unknown:
+            raise ValueError(f"unknown FMU {unknown}; known: {sorted(known)}")
+        specs = tuple(known[n] for n in names)
+    paths = []
+    for spec in specs:
+        p = build_fmu(spec, out_dir)
+        if progress:
+            progress(p)
+        paths.append(p)
+    return paths
+
+
+def validate(path: Path) -> list[str]:
+    """fmpy's validator messages for one FMU (empty when clean)."""
+    from fmpy.validation import validate_fmu
+
+    return list(validate_fmu(str(path)))

@@ -1,0 +1,123 @@
+"""The build: validation, model description content, determinism, committed FMUs current."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from orchestrator import build
+
+REPO = Path(__file__).resolve().parents[2]
+COMMITTED = REPO / "fmus"
+
+
+def md_root(path: Path):
+    with zipfile.ZipFile(path) as z:
+        return ET.fromstring(z.read("modelDescription.xml"))
+
+
+def test_every_fmu_is_built(built_fmus):
+    assert sorted(built_fmus) == sorted(s.name for s in build.available())
+    assert len(built_fmus) == len(build.FMUS), "a declared FMU has no script"
+
+
+def test_every_fmu_validates_clean(built_fmus):
+    for name, path in built_fmus.items():
+        assert build.validate(path) == [], name
+
+
+def test_units_descriptions_and_model_structure(built_fmus):
+    for name, path in built_fmus.items():
+        root = md_root(path)
+        units = {u.get("name") for u in root.find("UnitDefinitions")}
+        svs = root.find("ModelVariables").findall("ScalarVariable")
+        outputs = []
+        for i, sv in enumerate(svs, start=1):
+            assert sv.get("description"), f"{name}.{sv.get('name')} has no description"
+            real = sv.find("Real")
+            if real is not None:
+                assert real.get("unit") in units, f"{name}.{sv.get('name')} has no unit"
+            if sv.get("causality") == "output":
+                outputs.append(str(i))
+                assert sv.get("initial") == "calculated", f"{name}.{sv.get('name')}"
+        ms = root.find("ModelStructure")
+        for tag in ("Outputs", "InitialUnknowns"):
+            unknowns = ms.find(tag).findall("Unknown")
+            assert [u.get("index") for u in unknowns] == outputs, (name, tag)
+            assert all(u.get("dependencies") == "" for u in unknowns), (name, tag)
+        cs = root.find("CoSimulation")
+        assert cs.get("canGetAndSetFMUstate") == "true" and cs.get("canSerializeFMUstate") == "true"
+
+
+def test_same_sources_give_byte_identical_fmus(built_fmus, tmp_path):
+    spec = build.FMUS[0]
+    again = build.build_fmu(spec, tmp_path)
+    assert again.read_bytes() == built_fmus[spec.name].read_bytes()
+
+
+def test_committed_fmus_are_current(built_fmus):
+    """fmus/ holds what `quadfmu build` makes from these sources (rebuild and commit if not)."""
+    stale = []
+    for name, path in built_fmus.items():
+        committed = COMMITTED / f"{name}.fmu"
+        if not committed.exists():
+            stale.append(f"{name}.fmu is missing from fmus/")
+        elif committed.read_bytes() != path.read_bytes():
+            stale.append(f"fmus/{name}.fmu differs from a fresh build of the sources")
+    assert not stale, "; ".join(stale) + ": run `quadfmu build` and commit fmus/"
+
+
+GUARD_SCRIPT = r"""
+import sys
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+ok = []
+for path, name in ((sys.argv[1], "a"), (sys.argv[2], "b")):
+    md = read_model_description(path)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    try:
+        f.instantiate(loggingOn=True)
+    except Exception as e:
+        print("INSTANTIATE FAILED", name, e)
+        continue
+    ok.append(name)
+    f.freeInstance()
+print("OK", ok)
+"""
+
+
+def test_fmu_refuses_to_start_beside_another_build(built_fmus, tmp_path):
+    """Two FMUs bundling different builds in one process: the second refuses, with a message."""
+    src = built_fmus["Trajectory"]
+    other = tmp_path / "Other.fmu"
+    with zipfile.ZipFile(src) as zi, zipfile.ZipFile(other, "w") as zo:
+        for info in zi.infolist():
+            data = zi.read(info)
+            if info.filename == "resources/fmu_base/ports.py":
+                data += b"\n# a different build\n"
+            if info.filename == "resources/quadfmu_bundle.txt":
+                data = b"0" * 64 + b"\n"
+            zo.writestr(info, data)
+    script = tmp_path / "guard.py"
+    script.write_text(GUARD_SCRIPT)
+    proc = subprocess.run([sys.executable, str(script), str(built_fmus["QuadrotorPlant"]),
+                           str(other)], capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert "OK ['a']" in out, out
+    assert "refusing to start" in out, out
+
+
+@pytest.mark.parametrize("name", ["QuadrotorPlant"])
+def test_info_lists_ports_units_and_defaults(name):
+    from orchestrator.fmu_info import describe
+
+    text = describe(COMMITTED / f"{name}.fmu")
+    for needle in ("Inputs (4)", "T ", "N.m", "Parameters", "w_max", "1000"):
+        assert needle in text
