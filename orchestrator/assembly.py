@@ -1,0 +1,1018 @@
+'''Assemblies: which FMUs, their parameters, their connections and the experiment.
+
+An assembly is a TOML file, read by :func:`load_assembly` and written by
+:func:`write_assembly`. :func:`check_assembly` checks it against the FMUs' model
+descriptions before anything is instantiated, and resolves it into the
+:class:`CheckedAssembly` that the master runs. The data structures are generic: the
+master knows nothing about quadrotors.
+
+Format
+------
+::
+
+    name = "paper"
+    description = "..."
+    fmu_dir = "../fmus"          # where fmu files are looked up, relative to this file
+
+    [experiment]
+    step = 0.001                 # base communication step h, s
+    t_end = 100.0                # must be t_start + N*h for an integer N
+    t_start = 0.0                # default 0
+    ordering = "gauss-seidel"    # or "jacobi"; default: gauss-seidel if `order` is given
+    order = ["position", "attitude", "plant", "trajectory"]
+                                 # Gauss-Seidel stepping order: every component once
+                                 # (required for gauss-seidel, optional for jacobi)
+
+    [components.trajectory]      # component names: letters, digits, "_" (no dots)
+    fmu = "Trajectory.fmu"       # relative to fmu_dir, or an absolute path
+    role = "trajectory"          # free-form role tag (CLI flags swap the FMU of a role)
+    every = 1                    # multi-rate: steps every `every` base steps, with step
+                                 # every*h (default 1); N must be a multiple of it
+
+    [components.trajectory.parameters]
+    shape = 0                    # Real, Integer or Boolean parameters, by FMI name
+    "F1[1,1]" = 0.0              # FMI array names need quotes ...
+    xbar_scale = [1.0, 2.0]      # ... or a list: xbar_scale[1], xbar_scale[2]
+    G = [[57.3, 0.0], [0.0, 57.3]]   # nested list: G[1,1], G[1,2], G[2,1], G[2,2]
+
+    [components.plant]
+    fmu = "QuadrotorPlant.fmu"
+    role = "plant"
+
+    [[connections]]
+    from = "trajectory"
+    to = "position"
+    signals = ["xd", "yd", "zd", "vxd"]   # same name both sides, or "src->dst",
+                                          # e.g. "phi_m->phi"
+
+    [record]
+    signals = ["plant.*", "position.T"]   # optional; default every output of every
+                                          # component; "comp.*" = all outputs of comp,
+                                          # shell wildcards (fnmatch) in either part
+
+Rules checked (each failure names the component and the variable, and suggests the
+closest name): every FMU file exists and is FMI 2.0 co-simulation; parameters exist, are
+of causality ``parameter`` and fit their type; a connection runs from an output to an
+input, both Real; no input is connected twice; the Gauss-Seidel order names every
+component exactly once; ``t_end - t_start`` is an integer multiple N of ``step`` (to
+1e-9 relative) and N a multiple of every component's ``every``; every record pattern
+matches at least one output. Unconnected inputs keep their start values. Unknown keys
+are refused (a misspelt ``evry`` would otherwise be ignored).
+'''
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import fnmatch
+import json
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+
+from .fmu import FMUFormatError, FMUInfo, coerce_value, fmu_info
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+__all__ = [
+    "ORDERINGS",
+    "Assembly",
+    "AssemblyError",
+    "CheckedAssembly",
+    "Component",
+    "Connection",
+    "Experiment",
+    "Link",
+    "check_assembly",
+    "dumps_assembly",
+    "load_assembly",
+    "parse_assembly",
+    "time_grid",
+    "write_assembly",
+]
+
+#: The two stepping schemes.
+ORDERINGS = ("gauss-seidel", "jacobi")
+
+ParamValue = float | int | bool | str
+
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_TOP_KEYS = ("name", "description", "fmu_dir", "experiment", "components", "connections",
+             "record")
+_EXPERIMENT_KEYS = ("step", "t_end", "t_start", "ordering", "order")
+_COMPONENT_KEYS = ("fmu", "role", "every", "parameters", "description")
+_CONNECTION_KEYS = ("from", "to", "signals")
+_RECORD_KEYS = ("signals",)
+_GRID_TOLERANCE = 1e-9
+
+
+class AssemblyError(ValueError):
+    """An assembly that cannot run: misspelt names, wrong connections, bad timing."""
+
+
+def _suggest(name: str, candidates: Iterable[str]) -> str:
+    matches = difflib.get_close_matches(name, list(candidates), n=1, cutoff=0.6)
+    return f"; did you mean {matches[0]!r}?" if matches else ""
+
+
+def _check_keys(table: Mapping, allowed: Sequence[str], where: str) -> None:
+    for key in table:
+        if key not in allowed:
+            raise AssemblyError(f"{where}: unknown key {key!r}{_suggest(key, allowed)}")
+
+
+# ---------------------------------------------------------------------------------------
+# Data
+# ---------------------------------------------------------------------------------------
+
+
+def _frozen_map(mapping: Mapping | None = None) -> Mapping:
+    return MappingProxyType(dict(mapping or {}))
+
+
+@dataclass(frozen=True)
+class Component:
+    """One FMU instance of an assembly.
+
+    Attributes
+    ----------
+    name : str
+        Component name, unique in the assembly (no dots).
+    fmu : str
+        FMU file, relative to the assembly's ``fmu_dir`` or absolute.
+    role : str
+        Free-form role tag (e.g. ``"plant"``); empty when not given.
+    every : int
+        The component steps every ``every`` base steps, with step ``every * h``.
+    parameters : Mapping[str, ParamValue]
+        Parameter values by FMI name (read-only).
+    description : str
+    """
+
+    name: str
+    fmu: str
+    role: str = ""
+    every: int = 1
+    parameters: Mapping[str, ParamValue] = field(default_factory=_frozen_map)
+    description: str = ""
+
+    def __post_init__(self):
+        if not isinstance(self.parameters, MappingProxyType):
+            object.__setattr__(self, "parameters", _frozen_map(self.parameters))
+
+
+@dataclass(frozen=True)
+class Link:
+    """One signal: ``source.output -> target.input``."""
+
+    source: str
+    output: str
+    target: str
+    input: str
+
+    def __str__(self) -> str:
+        return f"{self.source}.{self.output} -> {self.target}.{self.input}"
+
+
+@dataclass(frozen=True)
+class Connection:
+    """A bundle of signals from one component to another, as written in the file.
+
+    Attributes
+    ----------
+    source, target : str
+        Component names (``from`` and ``to`` in the file).
+    signals : tuple of (str, str)
+        (output of source, input of target) pairs.
+    """
+
+    source: str
+    target: str
+    signals: tuple[tuple[str, str], ...]
+
+    def links(self) -> tuple[Link, ...]:
+        """The signals as :class:`Link` objects."""
+        return tuple(Link(self.source, o, self.target, i) for o, i in self.signals)
+
+
+@dataclass(frozen=True)
+class Experiment:
+    """Timing of a run.
+
+    Attributes
+    ----------
+    step : float
+        Base communication step h, s.
+    t_end, t_start : float
+        End and start times, s; ``t_end - t_start`` must be N*h.
+    ordering : str
+        ``"gauss-seidel"`` or ``"jacobi"``.
+    order : tuple of str
+        Gauss-Seidel stepping order (every component once); may be empty for Jacobi.
+    """
+
+    step: float
+    t_end: float
+    t_start: float = 0.0
+    ordering: str = "jacobi"
+    order: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Assembly:
+    """An assembly: components, connections, experiment and record selection.
+
+    Build one with :func:`load_assembly` or :func:`parse_assembly`; derive variants
+    with the ``with_*`` methods (each returns a new Assembly).
+
+    Attributes
+    ----------
+    name : str
+    experiment : Experiment
+    components : tuple of Component
+        In file order (the default record order).
+    connections : tuple of Connection
+    record : tuple of str or None
+        Record patterns; None records every output of every component.
+    description : str
+    fmu_dir : Path
+        Folder against which relative ``Component.fmu`` paths are resolved.
+    source : Path or None
+        The file the assembly was read from (not compared).
+    """
+
+    name: str
+    experiment: Experiment
+    components: tuple[Component, ...]
+    connections: tuple[Connection, ...] = ()
+    record: tuple[str, ...] | None = None
+    description: str = ""
+    fmu_dir: Path = Path(".")
+    source: Path | None = field(default=None, compare=False)
+
+    # -- look-ups --------------------------------------------------------------------
+
+    @property
+    def component_names(self) -> tuple[str, ...]:
+        """Component names in file order."""
+        return tuple(c.name for c in self.components)
+
+    def component(self, name: str) -> Component:
+        """Return the component called ``name``.
+
+        Raises
+        ------
+        AssemblyError
+            If there is none (with the closest name).
+        """
+        for comp in self.components:
+            if comp.name == name:
+                return comp
+        raise AssemblyError(
+            f"assembly {self.name!r} has no component {name!r}"
+            f"{_suggest(name, self.component_names)}"
+        )
+
+    def by_role(self, role: str) -> tuple[Component, ...]:
+        """Components whose role is ``role``."""
+        return tuple(c for c in self.components if c.role == role)
+
+    def fmu_path(self, name: str) -> Path:
+        """Absolute path of the FMU file of component ``name``."""
+        return (Path(self.fmu_dir) / self.component(name).fmu).resolve()
+
+    def links(self) -> tuple[Link, ...]:
+        """All signals of all connections, in file order."""
+        return tuple(link for conn in self.connections for link in conn.links())
+
+    # -- variants --------------------------------------------------------------------
+
+    def _replace_component(self, new: Component) -> Assembly:
+        comps = tuple(new if c.name == new.name else c for c in self.components)
+        return dataclasses.replace(self, components=comps)
+
+    def with_parameters(self, values: Mapping[str, object]) -> Assembly:
+        """Override parameters, keyed ``"component.parameter"``.
+
+        Parameters
+        ----------
+        values : Mapping[str, object]
+            E.g. ``{"plant.m": 1.2, "attitude.G": [[...], ...]}``; lists expand to FMI
+            array names as in the file format. Names are checked against the model
+            description by :func:`check_assembly`.
+
+        Returns
+        -------
+        Assembly
+        """
+        per_comp: dict[str, dict[str, ParamValue]] = {}
+        for key, value in values.items():
+            comp_name, sep, param = str(key).partition(".")
+            if not sep or not param:
+                raise AssemblyError(
+                    f"parameter override {key!r}: expected 'component.parameter'"
+                )
+            self.component(comp_name)
+            per_comp.setdefault(comp_name, {}).update(
+                _expand_parameter(param, value, f"override {key!r}")
+            )
+        result = self
+        for comp_name, params in per_comp.items():
+            comp = result.component(comp_name)
+            merged = {**comp.parameters, **params}
+            result = result._replace_component(dataclasses.replace(comp, parameters=merged))
+        return result
+
+    def with_experiment(self, **changes: object) -> Assembly:
+        """Change experiment fields (``step``, ``t_end``, ``t_start``, ``ordering``,
+        ``order``); values of None are ignored.
+
+        Returns
+        -------
+        Assembly
+        """
+        _check_keys(changes, _EXPERIMENT_KEYS, "with_experiment")
+        clean = {k: v for k, v in changes.items() if v is not None}
+        merged = {**dataclasses.asdict(self.experiment), **clean}
+        return dataclasses.replace(self, experiment=_parse_experiment(merged))
+
+    def with_record(self, signals: Sequence[str] | None) -> Assembly:
+        """Replace the record patterns (None: every output of every component)."""
+        record = None if signals is None else _parse_record({"signals": list(signals)})
+        return dataclasses.replace(self, record=record)
+
+    def with_fmu_dir(self, fmu_dir: str | os.PathLike) -> Assembly:
+        """Look FMU files up in another folder."""
+        return dataclasses.replace(self, fmu_dir=Path(fmu_dir).resolve())
+
+    def with_fmu(self, name: str, fmu: str | os.PathLike) -> tuple[Assembly, tuple[str, ...]]:
+        """Replace the FMU of one component, keeping the parameters the new FMU declares.
+
+        Parameters
+        ----------
+        name : str
+            Component name.
+        fmu : str or PathLike
+            New FMU file (relative to ``fmu_dir`` or absolute); it is read now.
+
+        Returns
+        -------
+        assembly : Assembly
+        dropped : tuple of str
+            Parameters of the component that the new FMU does not declare (removed).
+        """
+        comp = self.component(name)
+        fmu = str(fmu)
+        info = _info_or_error(Path(self.fmu_dir) / fmu, name)
+        declared = set(info.parameters)
+        kept = {k: v for k, v in comp.parameters.items() if k in declared}
+        dropped = tuple(k for k in comp.parameters if k not in declared)
+        new = dataclasses.replace(comp, fmu=fmu, parameters=kept)
+        return self._replace_component(new), dropped
+
+    def with_role_fmu(
+        self, role: str, fmu: str | os.PathLike
+    ) -> tuple[Assembly, dict[str, tuple[str, ...]]]:
+        """Replace the FMU of every component of a role (see :meth:`with_fmu`).
+
+        Returns
+        -------
+        assembly : Assembly
+        dropped : dict
+            Component name to the parameters dropped from it.
+
+        Raises
+        ------
+        AssemblyError
+            If no component has the role.
+        """
+        comps = self.by_role(role)
+        if not comps:
+            roles = sorted({c.role for c in self.components if c.role})
+            raise AssemblyError(
+                f"assembly {self.name!r} has no component of role {role!r}"
+                f"{_suggest(role, roles)}"
+            )
+        result, dropped = self, {}
+        for comp in comps:
+            result, dropped[comp.name] = result.with_fmu(comp.name, fmu)
+        return result, dropped
+
+
+# ---------------------------------------------------------------------------------------
+# Parsing
+# ---------------------------------------------------------------------------------------
+
+
+def _expand_parameter(name: str, value: object, where: str) -> dict[str, ParamValue]:
+    """Expand a list value into FMI array names: ``a[1]``, ``G[1,2]`` (1-based)."""
+    if not isinstance(value, list | tuple):
+        if not isinstance(value, bool | int | float | str):
+            raise AssemblyError(f"{where}: {name!r} has the unsupported value {value!r}")
+        return {name: value}
+    out: dict[str, ParamValue] = {}
+
+    def walk(item: object, index: tuple[int, ...], depth: int) -> None:
+        if isinstance(item, list | tuple):
+            for i, sub in enumerate(item, start=1):
+                walk(sub, (*index, i), depth + 1)
+        else:
+            if not isinstance(item, bool | int | float | str):
+                raise AssemblyError(f"{where}: {name!r} has the unsupported value {item!r}")
+            out[f"{name}[{','.join(map(str, index))}]"] = item
+            depths.add(depth)
+
+    depths: set[int] = set()
+    walk(value, (), 0)
+    if len(depths) > 1:
+        raise AssemblyError(f"{where}: {name!r} is a ragged nested list")
+    return out
+
+
+def _number(value: object, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise AssemblyError(f"{what} must be a number, got {value!r}")
+    if not math.isfinite(value):
+        raise AssemblyError(f"{what} must be finite, got {value!r}")
+    return float(value)
+
+
+def _parse_experiment(table: Mapping) -> Experiment:
+    _check_keys(table, _EXPERIMENT_KEYS, "[experiment]")
+    for key in ("step", "t_end"):
+        if key not in table:
+            raise AssemblyError(f"[experiment]: missing {key!r}")
+    step = _number(table["step"], "[experiment] step")
+    if step <= 0.0:
+        raise AssemblyError(f"[experiment] step must be positive, got {step!r}")
+    t_end = _number(table["t_end"], "[experiment] t_end")
+    t_start = _number(table.get("t_start", 0.0), "[experiment] t_start")
+    order = table.get("order", ())
+    if isinstance(order, str) or not all(isinstance(n, str) for n in order):
+        raise AssemblyError(f"[experiment] order must be a list of component names: {order!r}")
+    order = tuple(order)
+    ordering = table.get("ordering")
+    if ordering is None:
+        ordering = "gauss-seidel" if order else "jacobi"
+    if ordering not in ORDERINGS:
+        raise AssemblyError(
+            f"[experiment] ordering {ordering!r} is not one of {ORDERINGS}"
+            f"{_suggest(str(ordering), ORDERINGS)}"
+        )
+    return Experiment(step=step, t_end=t_end, t_start=t_start, ordering=ordering, order=order)
+
+
+def _parse_component(name: str, table: Mapping) -> Component:
+    where = f"[components.{name}]"
+    if not isinstance(table, Mapping):
+        raise AssemblyError(f"{where}: expected a table")
+    if not _NAME.fullmatch(name):
+        raise AssemblyError(f"{where}: a component name is letters, digits and '_'")
+    _check_keys(table, _COMPONENT_KEYS, where)
+    fmu = table.get("fmu")
+    if not isinstance(fmu, str) or not fmu:
+        raise AssemblyError(f"{where}: missing 'fmu' (the FMU file name)")
+    every = table.get("every", 1)
+    if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+        raise AssemblyError(f"{where}: 'every' must be an integer >= 1, got {every!r}")
+    params_table = table.get("parameters", {})
+    if not isinstance(params_table, Mapping):
+        raise AssemblyError(f"{where}: 'parameters' must be a table")
+    params: dict[str, ParamValue] = {}
+    for key, value in params_table.items():
+        params.update(_expand_parameter(key, value, f"{where}.parameters"))
+    role = table.get("role", "")
+    description = table.get("description", "")
+    if not isinstance(role, str) or not isinstance(description, str):
+        raise AssemblyError(f"{where}: 'role' and 'description' must be strings")
+    return Component(name, fmu, role, every, params, description)
+
+
+def _parse_signal(text: object, where: str) -> tuple[str, str]:
+    if not isinstance(text, str) or not text.strip():
+        raise AssemblyError(f"{where}: a signal is a name or 'src->dst', got {text!r}")
+    if "->" in text:
+        src, _, dst = text.partition("->")
+        src, dst = src.strip(), dst.strip()
+        if not src or not dst or "->" in dst:
+            raise AssemblyError(f"{where}: malformed signal {text!r}")
+        return src, dst
+    name = text.strip()
+    return name, name
+
+
+def _parse_connection(index: int, table: Mapping) -> Connection:
+    where = f"[[connections]] #{index + 1}"
+    if not isinstance(table, Mapping):
+        raise AssemblyError(f"{where}: expected a table")
+    _check_keys(table, _CONNECTION_KEYS, where)
+    for key in _CONNECTION_KEYS:
+        if key not in table:
+            raise AssemblyError(f"{where}: missing {key!r}")
+    src, dst, signals = table["from"], table["to"], table["signals"]
+    if not isinstance(src, str) or not isinstance(dst, str):
+        raise AssemblyError(f"{where}: 'from' and 'to' must be component names")
+    if isinstance(signals, str) or not isinstance(signals, list):
+        raise AssemblyError(f"{where}: 'signals' must be a list")
+    where = f"connection {src} -> {dst}"
+    return Connection(src, dst, tuple(_parse_signal(s, where) for s in signals))
+
+
+def _parse_record(table: Mapping) -> tuple[str, ...]:
+    _check_keys(table, _RECORD_KEYS, "[record]")
+    signals = table.get("signals", [])
+    if isinstance(signals, str) or not all(isinstance(s, str) for s in signals):
+        raise AssemblyError(f"[record] signals must be a list of strings: {signals!r}")
+    for pattern in signals:
+        comp, sep, var = pattern.partition(".")
+        if not sep or not comp or not var:
+            raise AssemblyError(
+                f"[record] signal {pattern!r}: expected 'component.variable' or 'component.*'"
+            )
+    return tuple(signals)
+
+
+def parse_assembly(
+    data: Mapping,
+    base_dir: str | os.PathLike = ".",
+    source: str | os.PathLike | None = None,
+) -> Assembly:
+    """Build an :class:`Assembly` from a parsed TOML table (structure checks only).
+
+    Parameters
+    ----------
+    data : Mapping
+        The TOML document.
+    base_dir : str or PathLike
+        Folder against which ``fmu_dir`` is resolved (the file's folder).
+    source : str or PathLike, optional
+        The file, for messages.
+
+    Returns
+    -------
+    Assembly
+    """
+    _check_keys(data, _TOP_KEYS, "assembly")
+    name = data.get("name", Path(source).stem if source else "assembly")
+    description = data.get("description", "")
+    if not isinstance(name, str) or not isinstance(description, str):
+        raise AssemblyError("assembly: 'name' and 'description' must be strings")
+    fmu_dir = data.get("fmu_dir", ".")
+    if not isinstance(fmu_dir, str):
+        raise AssemblyError("assembly: 'fmu_dir' must be a string")
+    if "experiment" not in data:
+        raise AssemblyError("assembly: missing the [experiment] table")
+    experiment = _parse_experiment(data["experiment"])
+    comps_table = data.get("components", {})
+    if not isinstance(comps_table, Mapping) or not comps_table:
+        raise AssemblyError("assembly: no [components.<name>] tables")
+    components = tuple(_parse_component(n, t) for n, t in comps_table.items())
+    conns = data.get("connections", [])
+    if not isinstance(conns, list):
+        raise AssemblyError("assembly: 'connections' must be an array of tables")
+    connections = tuple(_parse_connection(i, t) for i, t in enumerate(conns))
+    record = _parse_record(data["record"]) if "record" in data else None
+    return Assembly(
+        name=name,
+        experiment=experiment,
+        components=components,
+        connections=connections,
+        record=record,
+        description=description,
+        fmu_dir=(Path(base_dir) / fmu_dir).resolve(),
+        source=Path(source).resolve() if source else None,
+    )
+
+
+def load_assembly(
+    path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None, check: bool = True
+) -> Assembly:
+    """Read an assembly file and (by default) check it against the FMUs.
+
+    Parameters
+    ----------
+    path : str or PathLike
+        The TOML file.
+    fmu_dir : str or PathLike, optional
+        Override the file's ``fmu_dir``.
+    check : bool
+        Run :func:`check_assembly` now (it reads the model descriptions; nothing is
+        instantiated).
+
+    Returns
+    -------
+    Assembly
+
+    Raises
+    ------
+    AssemblyError
+        On any error in the file or against the FMUs.
+    """
+    path = Path(path)
+    try:
+        with path.open("rb") as handle:
+            data = tomllib.load(handle)
+    except FileNotFoundError as exc:
+        raise AssemblyError(f"assembly file not found: {path}") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise AssemblyError(f"{path}: not valid TOML ({exc})") from exc
+    try:
+        assembly = parse_assembly(data, base_dir=path.parent, source=path)
+    except AssemblyError as exc:
+        raise AssemblyError(f"{path}: {exc}") from None
+    if fmu_dir is not None:
+        assembly = assembly.with_fmu_dir(fmu_dir)
+    if check:
+        check_assembly(assembly)
+    return assembly
+
+
+# ---------------------------------------------------------------------------------------
+# Checking
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class CheckedAssembly:
+    """An assembly resolved against its FMUs: everything the master needs.
+
+    Attributes
+    ----------
+    assembly : Assembly
+    infos : Mapping[str, FMUInfo]
+        Component name to its FMU's description.
+    parameters : Mapping[str, Mapping[str, ParamValue]]
+        Component name to its parameters, converted to their FMI types.
+    order : tuple of str
+        Stepping order (the Gauss-Seidel order; for Jacobi, ``order`` or file order).
+    sources : Mapping[str, tuple of (str, str, str)]
+        Component name to its connected inputs as (input, source component, output),
+        in the FMU's declaration order of the inputs.
+    outputs : Mapping[str, tuple of str]
+        Component name to the outputs the master reads (connected or recorded), in
+        declaration order.
+    columns : tuple of (str, str)
+        Recorded (component, output), in record order.
+    t_start, step : float
+    n_steps : int
+        N: the run has communication points t_k = t_start + k*step, k = 0 ... N.
+    """
+
+    assembly: Assembly
+    infos: Mapping[str, FMUInfo]
+    parameters: Mapping[str, Mapping[str, ParamValue]]
+    order: tuple[str, ...]
+    sources: Mapping[str, tuple[tuple[str, str, str], ...]]
+    outputs: Mapping[str, tuple[str, ...]]
+    columns: tuple[tuple[str, str], ...]
+    t_start: float
+    step: float
+    n_steps: int
+
+    @property
+    def ordering(self) -> str:
+        """``"gauss-seidel"`` or ``"jacobi"``."""
+        return self.assembly.experiment.ordering
+
+    @property
+    def t_end(self) -> float:
+        """t_N = t_start + N*h (computed from the integer N)."""
+        return self.t_start + self.n_steps * self.step
+
+    def is_interval(self, component: str, output: str) -> bool:
+        """Whether an output describes the interval [t_k, t_{k+1})."""
+        return output in self.infos[component].interval_outputs
+
+
+def time_grid(experiment: Experiment) -> tuple[float, float, int]:
+    """Return (t_start, h, N) with t_end = t_start + N*h, N an integer.
+
+    Raises
+    ------
+    AssemblyError
+        If ``t_end - t_start`` is not within 1e-9 (relative) of a positive integer
+        multiple of the step.
+    """
+    t0, h = experiment.t_start, experiment.step
+    span = experiment.t_end - t0
+    ratio = span / h
+    n = round(ratio)
+    if n < 1 or abs(ratio - n) > _GRID_TOLERANCE * n:
+        raise AssemblyError(
+            f"[experiment]: t_end - t_start = {span!r} s is not a positive integer multiple "
+            f"of the step {h!r} s (ratio {ratio!r})"
+        )
+    return t0, h, int(n)
+
+
+def _info_or_error(path: Path, component: str) -> FMUInfo:
+    try:
+        return fmu_info(path)
+    except FileNotFoundError:
+        folder = path.parent
+        names = [p.name for p in folder.glob("*.fmu")] if folder.is_dir() else []
+        raise AssemblyError(
+            f"component {component!r}: FMU file not found: {path}{_suggest(path.name, names)}"
+        ) from None
+    except FMUFormatError as exc:
+        raise AssemblyError(f"component {component!r}: {exc}") from None
+
+
+def _port(info: FMUInfo, comp: str, var: str, causality: str, where: str) -> None:
+    variable = info.variables.get(var)
+    file = info.path.name
+    if variable is None:
+        raise AssemblyError(
+            f"{where}: component {comp!r} ({file}) has no {causality} {var!r}"
+            f"{_suggest(var, info.names(causality))}"
+        )
+    if variable.causality != causality:
+        raise AssemblyError(
+            f"{where}: {comp}.{var} is an {variable.causality}, not an {causality} "
+            f"(a connection runs from an output to an input)"
+        )
+
+
+def _check_order(assembly: Assembly) -> tuple[str, ...]:
+    names = assembly.component_names
+    order = assembly.experiment.order
+    if not order:
+        if assembly.experiment.ordering == "gauss-seidel":
+            raise AssemblyError(
+                "[experiment]: gauss-seidel needs an 'order' listing every component once"
+            )
+        return names
+    for name in order:
+        if name not in names:
+            raise AssemblyError(
+                f"[experiment] order: no component {name!r}{_suggest(name, names)}"
+            )
+    dupes = sorted({n for n in order if order.count(n) > 1})
+    if dupes:
+        raise AssemblyError(f"[experiment] order: {', '.join(dupes)} listed more than once")
+    missing = [n for n in names if n not in order]
+    if missing:
+        raise AssemblyError(f"[experiment] order: missing {', '.join(missing)}")
+    return tuple(order)
+
+
+def _record_columns(
+    assembly: Assembly, infos: Mapping[str, FMUInfo]
+) -> tuple[tuple[str, str], ...]:
+    names = assembly.component_names
+
+    def real_outputs(comp: str) -> tuple[str, ...]:
+        return tuple(o for o in infos[comp].outputs if infos[comp].variables[o].type == "Real")
+
+    if assembly.record is None:
+        return tuple((c, o) for c in names for o in real_outputs(c))
+    columns: dict[tuple[str, str], None] = {}
+    for pattern in assembly.record:
+        comp_pat, _, var_pat = pattern.partition(".")
+        comps = [c for c in names if fnmatch.fnmatchcase(c, comp_pat)]
+        if not comps:
+            raise AssemblyError(
+                f"[record] {pattern!r}: no component {comp_pat!r}{_suggest(comp_pat, names)}"
+            )
+        found = False
+        for comp in comps:
+            for out in real_outputs(comp):
+                if fnmatch.fnmatchcase(out, var_pat):
+                    columns[(comp, out)] = None
+                    found = True
+        if not found:
+            info = infos[comps[0]]
+            variable = info.variables.get(var_pat)
+            if variable is not None:
+                raise AssemblyError(
+                    f"[record] {pattern!r}: {comps[0]}.{var_pat} ({variable.type} "
+                    f"{variable.causality}) is not a Real output; only Real outputs are "
+                    "recorded"
+                )
+            raise AssemblyError(
+                f"[record] {pattern!r}: component {comps[0]!r} has no output {var_pat!r}"
+                f"{_suggest(var_pat, info.outputs)}"
+            )
+    return tuple(columns)
+
+
+def check_assembly(assembly: Assembly) -> CheckedAssembly:
+    """Check an assembly against its FMUs' model descriptions (nothing is instantiated).
+
+    Parameters
+    ----------
+    assembly : Assembly
+
+    Returns
+    -------
+    CheckedAssembly
+
+    Raises
+    ------
+    AssemblyError
+        Naming the component and the variable, with the closest name when one exists.
+    """
+    names = assembly.component_names
+    if len(set(names)) != len(names):
+        raise AssemblyError(f"assembly {assembly.name!r}: duplicate component names")
+    infos = {c.name: _info_or_error(assembly.fmu_path(c.name), c.name)
+             for c in assembly.components}
+
+    parameters: dict[str, Mapping[str, ParamValue]] = {}
+    for comp in assembly.components:
+        info = infos[comp.name]
+        converted = {}
+        for pname, value in comp.parameters.items():
+            var = info.variables.get(pname)
+            where = f"component {comp.name!r} ({info.path.name})"
+            if var is None:
+                raise AssemblyError(
+                    f"{where}: no parameter {pname!r}{_suggest(pname, info.parameters)}"
+                )
+            if var.causality != "parameter" or var.variability == "constant":
+                raise AssemblyError(
+                    f"{where}: {pname!r} is a {var.variability} {var.causality}, not a "
+                    "settable parameter"
+                )
+            try:
+                converted[pname] = coerce_value(var, value)
+            except TypeError as exc:
+                raise AssemblyError(f"{where}: parameter {exc}") from None
+        parameters[comp.name] = MappingProxyType(converted)
+
+    sources: dict[str, dict[str, tuple[str, str]]] = {n: {} for n in names}
+    for link in assembly.links():
+        where = f"connection {link.source} -> {link.target} ({link.output!r}->{link.input!r})"
+        for end in (link.source, link.target):
+            if end not in infos:
+                raise AssemblyError(f"{where}: no component {end!r}{_suggest(end, names)}")
+        _port(infos[link.source], link.source, link.output, "output", where)
+        _port(infos[link.target], link.target, link.input, "input", where)
+        out_type = infos[link.source].variables[link.output].type
+        in_type = infos[link.target].variables[link.input].type
+        if out_type != in_type:
+            raise AssemblyError(
+                f"{where}: type mismatch: {link.source}.{link.output} is {out_type}, "
+                f"{link.target}.{link.input} is {in_type}"
+            )
+        if out_type != "Real":
+            raise AssemblyError(
+                f"{where}: {link.source}.{link.output} is {out_type}; only Real signals "
+                "are exchanged"
+            )
+        previous = sources[link.target].get(link.input)
+        if previous is not None:
+            raise AssemblyError(
+                f"input {link.target}.{link.input} is connected twice: from "
+                f"{previous[0]}.{previous[1]} and from {link.source}.{link.output}"
+            )
+        sources[link.target][link.input] = (link.source, link.output)
+
+    order = _check_order(assembly)
+    t0, h, n_steps = time_grid(assembly.experiment)
+    for comp in assembly.components:
+        if n_steps % comp.every:
+            raise AssemblyError(
+                f"component {comp.name!r}: every = {comp.every}, but the run has {n_steps} "
+                "steps, not a multiple of it"
+            )
+
+    columns = _record_columns(assembly, infos)
+    needed: dict[str, set[str]] = {n: set() for n in names}
+    for target in sources.values():
+        for src, out in target.values():
+            needed[src].add(out)
+    for comp, out in columns:
+        needed[comp].add(out)
+    outputs = {n: tuple(o for o in infos[n].outputs if o in needed[n]) for n in names}
+    ordered_sources = {
+        n: tuple((i, *sources[n][i]) for i in infos[n].inputs if i in sources[n]) for n in names
+    }
+    return CheckedAssembly(
+        assembly=assembly,
+        infos=MappingProxyType(infos),
+        parameters=MappingProxyType(parameters),
+        order=order,
+        sources=MappingProxyType(ordered_sources),
+        outputs=MappingProxyType(outputs),
+        columns=columns,
+        t_start=t0,
+        step=h,
+        n_steps=n_steps,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Writing
+# ---------------------------------------------------------------------------------------
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else json.dumps(key, ensure_ascii=False)
+
+
+def _toml_value(value: object) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        text = repr(value)  # shortest round trip; 'inf', '-inf', 'nan' are TOML too
+        return text if any(c in text for c in ".en") else text + ".0"
+    if isinstance(value, str):
+        return json.dumps(value, ensure_ascii=False)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} to TOML")
+
+
+def _relative_dir(folder: Path, base: Path) -> str:
+    try:
+        return Path(os.path.relpath(folder, base)).as_posix()
+    except ValueError:  # another drive on Windows
+        return folder.as_posix()
+
+
+def dumps_assembly(assembly: Assembly, base_dir: str | os.PathLike = ".") -> str:
+    """Return the TOML text of an assembly (``fmu_dir`` relative to ``base_dir``)."""
+    exp = assembly.experiment
+    fmu_dir = _relative_dir(Path(assembly.fmu_dir).resolve(), Path(base_dir).resolve())
+    lines = [
+        f"name = {_toml_value(assembly.name)}",
+        f"description = {_toml_value(assembly.description)}",
+        f"fmu_dir = {_toml_value(fmu_dir)}",
+        "",
+        "[experiment]",
+        f"step = {_toml_value(exp.step)}",
+        f"t_end = {_toml_value(exp.t_end)}",
+        f"t_start = {_toml_value(exp.t_start)}",
+        f"ordering = {_toml_value(exp.ordering)}",
+    ]
+    if exp.order:
+        lines.append(f"order = {_toml_value(list(exp.order))}")
+    for comp in assembly.components:
+        lines += ["", f"[components.{comp.name}]", f"fmu = {_toml_value(comp.fmu)}"]
+        if comp.role:
+            lines.append(f"role = {_toml_value(comp.role)}")
+        lines.append(f"every = {comp.every}")
+        if comp.description:
+            lines.append(f"description = {_toml_value(comp.description)}")
+        if comp.parameters:
+            lines += ["", f"[components.{comp.name}.parameters]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in comp.parameters.items()]
+    for conn in assembly.connections:
+        signals = [o if o == i else f"{o}->{i}" for o, i in conn.signals]
+        lines += [
+            "",
+            "[[connections]]",
+            f"from = {_toml_value(conn.source)}",
+            f"to = {_toml_value(conn.target)}",
+            f"signals = {_toml_value(signals)}",
+        ]
+    if assembly.record is not None:
+        lines += ["", "[record]", f"signals = {_toml_value(list(assembly.record))}"]
+    return "\n".join(lines) + "\n"
+
+
+def write_assembly(assembly: Assembly, path: str | os.PathLike) -> Path:
+    """Write an assembly as TOML, atomically (temporary file, then ``os.replace``).
+
+    ``fmu_dir`` is written relative to the new file's folder, so that the file reads
+    back to an equal :class:`Assembly`.
+
+    Returns
+    -------
+    Path
+        The file written.
+    """
+    path = Path(path)
+    text = dumps_assembly(assembly, base_dir=path.parent)
+    tomllib.loads(text)  # never write a file we cannot read back
+    _atomic_write_text(path, text)
+    return path
+
+
+def _atomic_write_text(path: Path, text: str) -> None:
+    folder = path.parent if str(path.parent) else Path(".")
+    handle = tempfile.NamedTemporaryFile(
+        "w", encoding="utf-8", dir=folder, prefix=f".{path.name}.", suffix=".tmp",
+        delete=False, newline="\n",
+    )
+    try:
+        with handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(handle.name, path)
+    except BaseException:
+        Path(handle.name).unlink(missing_ok=True)
+        raise

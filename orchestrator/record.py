@@ -1,0 +1,155 @@
+"""Writing and reading a run's record (the master's structured array).
+
+Files are written atomically: to a temporary file in the destination folder, flushed
+and fsynced, then moved over the destination with :func:`os.replace`, so a reader never
+sees half a file and an interrupted write leaves the old file intact.
+
+CSV
+    A header line with the field names (``time,plant.x,...``), then one line per row,
+    comma-separated, each value written with ``%.17g`` (reads back bit for bit). **NaN
+    is written as an empty field** (the interval columns of the last row, SPEC §7:
+    "empty (NaN)"); ``inf`` and ``-inf`` are written as such. :func:`read_csv` reads
+    empty fields, ``nan`` and ``NaN`` as NaN.
+NPZ
+    ``numpy.savez`` of one array ``record`` (the structured array itself) and, when
+    given, ``metadata`` (a JSON string).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import tempfile
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import IO
+
+import numpy as np
+
+__all__ = ["read_csv", "read_npz", "to_2d", "write_csv", "write_npz"]
+
+_EMPTY_FIELD = re.compile(r"(?<=,)(?=,|$)|^(?=,)|^$", re.MULTILINE)
+
+
+def to_2d(result: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:
+    """Split a structured float array into its field names and a (rows, fields) array.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        1-D structured array of float64 fields.
+
+    Returns
+    -------
+    names : tuple of str
+    values : numpy.ndarray
+        float64, shape (len(result), len(names)); a copy.
+    """
+    names = result.dtype.names
+    if names is None or result.ndim != 1:
+        raise ValueError("expected a 1-D structured array")
+    values = np.empty((result.shape[0], len(names)), dtype=np.float64)
+    for j, name in enumerate(names):
+        values[:, j] = result[name]
+    return tuple(names), values
+
+
+def _from_2d(names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
+    dtype = np.dtype([(n, np.float64) for n in names])
+    values = np.ascontiguousarray(values, dtype=np.float64).reshape(-1, len(names))
+    return values.view(dtype).reshape(values.shape[0])
+
+
+def _atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> Path:
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    handle = tempfile.NamedTemporaryFile(
+        "wb", dir=folder, prefix=f".{path.name}.", suffix=".tmp", delete=False
+    )
+    try:
+        with handle:
+            write(handle)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(handle.name, path)
+    except BaseException:
+        Path(handle.name).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
+    """Write a record as CSV (header, ``%.17g``, NaN as an empty field), atomically.
+
+    Parameters
+    ----------
+    result : numpy.ndarray
+        Structured record from :func:`orchestrator.master.run`.
+    path : str or PathLike
+
+    Returns
+    -------
+    Path
+    """
+    names, values = to_2d(result)
+    for name in names:
+        if "," in name or "\n" in name or '"' in name:
+            raise ValueError(f"field name {name!r} cannot be written to this CSV")
+    text = io.StringIO()
+    if values.size:
+        np.savetxt(text, values, fmt="%.17g", delimiter=",")
+    body = text.getvalue().replace("nan", "")  # %.17g writes every NaN as 'nan'
+    data = (",".join(names) + "\n" + body).encode("utf-8")
+    return _atomic_write(path, lambda handle: handle.write(data))
+
+
+def read_csv(path: str | os.PathLike) -> np.ndarray:
+    """Read a CSV written by :func:`write_csv` back into a structured float64 array.
+
+    Empty fields, ``nan`` and ``NaN`` read as NaN.
+    """
+    text = Path(path).read_text(encoding="utf-8")
+    header, _, body = text.partition("\n")
+    names = tuple(header.strip().split(","))
+    if not names or names == ("",):
+        raise ValueError(f"{path}: no header")
+    lines = body[:-1] if body.endswith("\n") else body
+    if not lines and len(names) > 1:
+        return _from_2d(names, np.empty((0, len(names))))
+    lines = _EMPTY_FIELD.sub("nan", lines)
+    values = np.loadtxt(io.StringIO(lines), delimiter=",", dtype=np.float64, ndmin=2)
+    if values.shape[1] != len(names):
+        raise ValueError(f"{path}: {values.shape[1]} columns for {len(names)} names")
+    return _from_2d(names, values)
+
+
+def write_npz(
+    result: np.ndarray, path: str | os.PathLike, metadata: Mapping[str, object] | None = None
+) -> Path:
+    """Write a record (and optional JSON-serialisable metadata) as ``.npz``, atomically.
+
+    Returns
+    -------
+    Path
+    """
+    arrays = {"record": np.ascontiguousarray(result)}
+    if metadata is not None:
+        arrays["metadata"] = np.array(json.dumps(dict(metadata), sort_keys=True))
+    return _atomic_write(path, lambda handle: np.savez(handle, **arrays))
+
+
+def read_npz(path: str | os.PathLike) -> tuple[np.ndarray, dict]:
+    """Read a file written by :func:`write_npz`.
+
+    Returns
+    -------
+    record : numpy.ndarray
+    metadata : dict
+        Empty when none was written.
+    """
+    with np.load(path, allow_pickle=False) as data:
+        record = data["record"]
+        metadata = json.loads(str(data["metadata"])) if "metadata" in data.files else {}
+    return record, metadata

@@ -1,0 +1,480 @@
+"""The master's timing, record, errors and speed-relevant behaviour (SPEC §7).
+
+Small pythonfmu FMUs with known answers (``fmu_src/``; they import no quadfmu package,
+so they run in the pytest process):
+
+* source ``s``: ``y`` after doStep(t_k) is ``y0 + (k+1)*rate`` (value at t_{k+1});
+* gains ``c1``, ``c2`` ("controllers"): ``y = k*u`` and ``z = v``, interval outputs
+  (commands held on [t_k, t_{k+1})), ``y0`` after initialisation;
+* latch ``p`` ("plant"): ``xa``, ``xb`` after the step are the inputs ``a``, ``b`` it
+  was given (values at t_{k+1}); ``a_act`` (interval) is the ``a`` applied.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
+
+import qf_test_build  # noqa: E402
+
+from orchestrator import fmu as fmu_module  # noqa: E402
+from orchestrator.assembly import (  # noqa: E402
+    Assembly,
+    AssemblyError,
+    Component,
+    Connection,
+    Experiment,
+    load_assembly,
+    write_assembly,
+)
+from orchestrator.master import SimulationError, run  # noqa: E402
+from orchestrator.record import read_csv, write_csv  # noqa: E402
+
+NAN = float("nan")
+
+
+@pytest.fixture(scope="session")
+def fmus(tmp_path_factory) -> dict[str, Path]:
+    """The three test FMUs, built once (with the Timing vendor annotation)."""
+    return qf_test_build.build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
+
+
+def chain(
+    fmus: dict[str, Path],
+    ordering: str = "gauss-seidel",
+    n: int = 8,
+    h: float = 0.1,
+    t0: float = 0.0,
+) -> Assembly:
+    """s -> c1 -> c2 -> p, c1 -> p, p.xa -> c1.v (feedback from the plant)."""
+    folder = fmus["source"].parent
+    return Assembly(
+        name="chain",
+        experiment=Experiment(
+            step=h, t_end=t0 + n * h, t_start=t0, ordering=ordering,
+            order=("c1", "c2", "p", "s"),
+        ),
+        components=(
+            Component("s", fmus["source"].name, role="trajectory", parameters={"y0": 10.0}),
+            Component("c1", fmus["gain"].name, role="position", parameters={"k": 2, "y0": -5}),
+            Component("c2", fmus["gain"].name, role="attitude", parameters={"k": 3, "y0": -7}),
+            Component("p", fmus["latch"].name, role="plant", parameters={"x0": -1.0}),
+        ),
+        connections=(
+            Connection("s", "c1", (("y", "u"),)),
+            Connection("c1", "c2", (("y", "u"),)),
+            Connection("c1", "p", (("y", "a"),)),
+            Connection("c2", "p", (("y", "b"),)),
+            Connection("p", "c1", (("xa", "v"),)),
+        ),
+        fmu_dir=folder,
+    )
+
+
+def col(result: np.ndarray, name: str) -> list[float]:
+    return result[name].tolist()
+
+
+def assert_same(actual, expected) -> None:
+    np.testing.assert_array_equal(np.asarray(actual, float), np.asarray(expected, float))
+
+
+# ---------------------------------------------------------------------------------------
+# Timing
+# ---------------------------------------------------------------------------------------
+
+
+def test_gauss_seidel_every_block_reads_values_at_t_k(fmus):
+    n = 8
+    r = run(chain(fmus, "gauss-seidel", n))
+    assert r.dtype.names[0] == "time"
+    assert len(r) == n + 1
+    ks = range(n)
+    # source: value at t_k in row k (row N too)
+    assert_same(r["s.y"], [10 + k for k in range(n + 1)])
+    # controllers: commands from values at t_k, interval outputs read after step k
+    assert_same(r["c1.y"][:n], [2 * (10 + k) for k in ks])
+    assert_same(r["c2.y"][:n], [6 * (10 + k) for k in ks])  # sees c1's update of step k
+    # plant: applies this step's commands; its state at t_k in row k
+    assert_same(r["p.a_act"][:n], [2 * (10 + k) for k in ks])
+    assert_same(r["p.xa"], [-1.0] + [2 * (10 + k - 1) for k in range(1, n + 1)])
+    assert_same(r["p.xb"], [-1.0] + [6 * (10 + k - 1) for k in range(1, n + 1)])
+    # feedback from the plant: no delay (c1 reads the plant's state at t_k)
+    assert_same(r["c1.z"][:n], r["p.xa"][:n])
+    # last row: final instants, NaN interval columns
+    for name in ("c1.y", "c1.z", "c2.y", "c2.z", "p.a_act"):
+        assert math.isnan(r[name][-1]), name
+        assert not np.isnan(r[name][:n]).any(), name
+    assert r["p.xa"][-1] == 2 * (10 + n - 1)
+
+
+def test_jacobi_delays_one_step_per_controller_hop(fmus):
+    n = 8
+    r = run(chain(fmus, "jacobi", n))
+    ks = range(n)
+    assert_same(r["s.y"], [10 + k for k in range(n + 1)])
+    # out of the source: no delay
+    assert_same(r["c1.y"][:n], [2 * (10 + k) for k in ks])
+    # out of controller c1: one step (step 0 uses c1's t0 command y0 = -5)
+    assert_same(r["c2.y"][:n], [3 * -5] + [6 * (10 + k - 1) for k in range(1, n)])
+    # the plant applies in step k: a (one hop) from t_{k-1} data, b (two hops) from t_{k-2}
+    assert_same(r["p.a_act"][:n], [-5] + [2 * (10 + k - 1) for k in range(1, n)])
+    b_applied = [-7, 3 * -5] + [6 * (10 + j - 2) for j in range(2, n)]  # in step j
+    assert_same(r["p.xb"], [-1.0] + b_applied)  # row k: state at t_k, b of step k-1
+    assert_same(r["p.xa"], [-1.0, -5] + [2 * (10 + k - 2) for k in range(2, n + 1)])
+    # out of the plant: no delay
+    assert_same(r["c1.z"][:n], r["p.xa"][:n])
+    for name in ("c1.y", "c2.y", "p.a_act"):
+        assert math.isnan(r[name][-1])
+
+
+def test_step_zero_applies_t0_outputs_and_single_initial_transfer(fmus):
+    r = run(chain(fmus, "jacobi", 4))
+    # in step 0 the plant applies the controllers' t0 commands (their y0 parameters)
+    assert r["p.a_act"][0] == -5.0
+    assert r["p.xb"][1] == -7.0
+    # n_set_a: 0 after initialisation (row 0), then the one initial transfer plus one
+    # set per step: k + 1 in row k
+    assert_same(r["p.n_set_a"], [0, 2, 3, 4, 5])
+    r = run(chain(fmus, "gauss-seidel", 4))
+    assert_same(r["p.n_set_a"], [0, 2, 3, 4, 5])
+
+
+def test_time_is_on_the_integer_grid(fmus):
+    n, h, t0 = 1000, 0.1, 0.5
+    asm = chain(fmus, "gauss-seidel", n, h, t0).with_record(
+        ["s.t_last", "s.dt_last", "s.y"]
+    )
+    r = run(asm)
+    expected = [t0 + k * h for k in range(n + 1)]  # one product and one sum per point
+    assert r["time"].tolist() == expected
+    assert r["time"][-1] == t0 + n * h
+    # accumulating floats would drift off the grid: make sure the test can tell
+    acc, accumulated = t0, [t0]
+    for _ in range(n):
+        acc += h
+        accumulated.append(acc)
+    assert accumulated != expected
+    # the FMUs got exactly t_k and h in doStep(t_k, h): t_last after step k is t_k
+    assert r["s.t_last"][1:].tolist() == expected[:-1]
+    assert set(r["s.dt_last"][1:].tolist()) == {h}
+
+
+def test_t_end_must_be_a_multiple_of_the_step(fmus):
+    asm = chain(fmus)
+    with pytest.raises(AssemblyError, match="not a positive integer multiple"):
+        run(asm, t_end=0.85)
+    with pytest.raises(AssemblyError, match="not a positive integer multiple"):
+        run(asm, t_end=0.0)
+    r = run(asm, t_end=0.3, dt=0.1)  # 0.3/0.1 = 2.9999999999999996: within 1e-9
+    assert len(r) == 4 and r["time"][-1] == 3 * 0.1
+
+
+def test_multi_rate_source_steps_every_n_with_n_h(fmus):
+    n, h = 10, 0.1
+    asm = Assembly(
+        name="mr",
+        experiment=Experiment(step=h, t_end=n * h, ordering="gauss-seidel", order=("c", "s")),
+        components=(
+            Component("s", fmus["source"].name, every=2, parameters={"rate": 2}),
+            Component("c", fmus["gain"].name),
+        ),
+        connections=(Connection("s", "c", (("y", "u"),)),),
+        record=("s.*", "c.y", "c.n_steps"),
+        fmu_dir=fmus["source"].parent,
+    )
+    r = run(asm)
+    # s steps at k = 0, 2, 4, ... with step 2h, at t_k
+    assert r["s.n_steps"][-1] == n / 2
+    assert r["c.n_steps"][-1] == n
+    assert set(r["s.dt_last"][1:].tolist()) == {2 * h}
+    assert r["s.t_last"].tolist() == [-1.0] + [(k - 1 - (k - 1) % 2) * h for k in range(1, n + 1)]
+    # its output (value at t_{k+2} after the step at k) changes at its steps and holds
+    assert_same(r["s.y"], [0] + [k + 1 if k % 2 else k for k in range(1, n + 1)])
+    assert_same(r["c.y"][:n], r["s.y"][:n])  # c steps first in the order: reads row k
+    with pytest.raises(AssemblyError, match="every = 2"):
+        run(asm, t_end=0.9)
+
+
+def test_multi_rate_controller_holds_its_interval_outputs(fmus):
+    n, h = 8, 0.1
+    asm = Assembly(
+        name="mr2",
+        experiment=Experiment(step=h, t_end=n * h, ordering="gauss-seidel",
+                              order=("c", "p", "s")),
+        components=(
+            Component("s", fmus["source"].name),
+            Component("c", fmus["gain"].name, every=2, parameters={"k": 2.0}),
+            Component("p", fmus["latch"].name),
+        ),
+        connections=(
+            Connection("s", "c", (("y", "u"),)),
+            Connection("c", "p", (("y", "a"),)),
+        ),
+        fmu_dir=fmus["source"].parent,
+    )
+    r = run(asm)
+    held = [2 * (k - k % 2) for k in range(n)]  # computed from s(t_k) at even k, held
+    assert_same(r["c.y"][:n], held)
+    assert_same(r["p.a_act"][:n], held)
+    assert math.isnan(r["c.y"][-1])
+    assert r["c.n_steps"][-1] == n / 2
+
+
+# ---------------------------------------------------------------------------------------
+# Parameters, record selection, files
+# ---------------------------------------------------------------------------------------
+
+
+def test_parameters_are_applied_and_overridable(fmus):
+    asm = chain(fmus, n=3)
+    r = run(asm, params={"s.rate": 3, "s.y0": 1.5, "c1.k": 0.5})
+    assert_same(r["s.y"], [1.5, 4.5, 7.5, 10.5])  # Integer rate, Real y0
+    assert_same(r["c1.y"][:3], [0.75, 2.25, 3.75])
+    with pytest.raises(AssemblyError, match="non-integer"):
+        run(asm, params={"s.rate": 1.5})
+
+
+def test_record_selection_and_order(fmus):
+    r = run(chain(fmus, n=2), record=["p.*", "c1.y"])
+    assert r.dtype.names == (
+        "time", "p.xa", "p.xb", "p.acc", "p.a_act", "p.n_set_a", "c1.y",
+    )
+    default = run(chain(fmus, n=2))
+    assert default.dtype.names[1:4] == ("s.y", "s.t_last", "s.dt_last")
+    assert "s.count" not in default.dtype.names  # Integer outputs are not recorded
+
+
+def test_run_from_file_and_csv_round_trip(fmus, tmp_path):
+    path = write_assembly(chain(fmus, n=5), tmp_path / "chain.toml")
+    r = run(path)
+    again = run(load_assembly(path))
+    assert np.array_equal(r.view(np.float64), again.view(np.float64), equal_nan=True)
+    csv = write_csv(r, tmp_path / "r.csv")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["chain.toml", "r.csv"]  # no temp
+    back = read_csv(csv)
+    assert back.dtype == r.dtype
+    assert np.array_equal(back.view(np.float64), r.view(np.float64), equal_nan=True)
+    last = csv.read_text().splitlines()[-1].split(",")
+    names = r.dtype.names
+    assert last[names.index("p.a_act")] == "" and last[names.index("p.xa")] != ""
+
+
+def test_progress_bar_goes_to_stderr(fmus, capsys):
+    run(chain(fmus, n=2500), progress=True)
+    captured = capsys.readouterr()
+    assert "2500" in captured.err and captured.out == ""
+
+
+# ---------------------------------------------------------------------------------------
+# Errors before instantiation
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def no_instantiation(monkeypatch):
+    """Make any instantiation fail loudly: checks must fire first."""
+
+    def refuse(self):
+        raise AssertionError(f"{self.name} was instantiated")
+
+    monkeypatch.setattr(fmu_module.FMUInstance, "instantiate", refuse)
+
+
+@pytest.mark.parametrize(
+    ("change", "pattern"),
+    [
+        (
+            lambda a: a.with_parameters({"p.x00": 1.0}),
+            r"component 'p' \(QfTestLatch.fmu\): no parameter 'x00'; did you mean 'x0'\?",
+        ),
+        (
+            lambda a: a.with_record(["p.xaa"]),
+            r"component 'p' has no output 'xaa'; did you mean 'xa'\?",
+        ),
+        (
+            lambda a: a.with_record(["pp.xa"]),
+            r"no component 'pp'; did you mean 'p'\?",
+        ),
+        (
+            lambda a: a.with_experiment(order=("c1", "c2", "p")),
+            r"order: missing s",
+        ),
+        (
+            lambda a: a.with_experiment(ordering="gaus-seidel"),
+            r"did you mean 'gauss-seidel'\?",
+        ),
+    ],
+)
+def test_misspellings_fail_before_instantiation(fmus, no_instantiation, change, pattern):
+    with pytest.raises(AssemblyError, match=pattern):
+        run(change(chain(fmus)))
+
+
+def _with_connection(asm: Assembly, conn: Connection) -> Assembly:
+    return dataclasses.replace(asm, connections=(*asm.connections, conn))
+
+
+@pytest.mark.parametrize(
+    ("conn", "pattern"),
+    [
+        (Connection("s", "c2", (("yy", "v"),)), r"'s' \(QfTestSource.fmu\) has no output 'yy'"
+                                                 r"; did you mean 'y'\?"),
+        (Connection("s", "c2", (("y", "vv"),)), r"'c2' \(QfTestGain.fmu\) has no input 'vv'"
+                                                 r"; did you mean 'v'\?"),
+        (Connection("s", "cc2", (("y", "v"),)), r"no component 'cc2'; did you mean 'c2'\?"),
+        (Connection("s", "p", (("y", "xa"),)), r"p\.xa is an output, not an input"),
+        (Connection("s", "p", (("y", "a"),)), r"input p\.a is connected twice: from c1\.y "
+                                               r"and from s\.y"),
+        (Connection("s", "c2", (("count", "v"),)), r"type mismatch: s\.count is Integer, "
+                                                    r"c2\.v is Real"),
+    ],
+)
+def test_bad_connections_fail_before_instantiation(fmus, no_instantiation, conn, pattern):
+    with pytest.raises(AssemblyError, match=pattern):
+        run(_with_connection(chain(fmus), conn))
+
+
+def test_misspelt_component_in_file_fails_before_instantiation(fmus, tmp_path,
+                                                                no_instantiation):
+    path = write_assembly(chain(fmus), tmp_path / "a.toml")
+    text = path.read_text().replace('from = "c1"\nto = "c2"', 'from = "c11"\nto = "c2"')
+    path.write_text(text)
+    with pytest.raises(AssemblyError, match=r"no component 'c11'; did you mean 'c1'\?"):
+        run(path)
+    with pytest.raises(AssemblyError, match=r"did you mean 'c1'\?"):
+        load_assembly(path)
+
+
+def test_missing_fmu_file_is_reported(fmus, no_instantiation):
+    asm = chain(fmus)
+    comps = tuple(
+        dataclasses.replace(c, fmu="QfTestLach.fmu") if c.name == "p" else c
+        for c in asm.components
+    )
+    with pytest.raises(AssemblyError, match=r"'p': FMU file not found.*did you mean "
+                                            r"'QfTestLatch.fmu'\?"):
+        run(dataclasses.replace(asm, components=comps))
+
+
+# ---------------------------------------------------------------------------------------
+# Errors while running
+# ---------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("mode", "status"), [(0, "Discard"), (1, "Fatal")])
+def test_failing_do_step_raises_with_reason_and_partial_result(fmus, mode, status):
+    h = 0.1
+    asm = chain(fmus, "gauss-seidel", n=10, h=h)
+    with pytest.raises(SimulationError) as info:
+        run(asm, params={"s.fail_at": 0.5, "s.fail_mode": mode})
+    err = info.value
+    t5 = 5 * h
+    assert err.component == "s" and err.call == "fmi2DoStep" and err.time == t5
+    message = str(err)
+    assert "component 's'" in message and "fmi2DoStep" in message
+    assert f"returned {status}" in message and f"t = {t5!r} s" in message
+    assert "source refuses to step at t=0.5" in message
+    if mode == 1:
+        assert "RuntimeError" in message
+    # rows 0..5: row 5 (t_5) holds the values at t_5, its interval columns NaN
+    result = err.result
+    assert len(result) == 6
+    assert result["time"].tolist() == [k * h for k in range(6)]
+    assert_same(result["s.y"], [10 + k for k in range(6)])
+    assert_same(result["c1.y"][:5], [2 * (10 + k) for k in range(5)])
+    assert math.isnan(result["c1.y"][5])
+    # every instance was freed: no logger sink left, and a new run works
+    assert not fmu_module._log_sinks
+    assert len(run(asm)) == 11
+
+
+def test_failure_in_initialisation_names_the_variable(fmus, monkeypatch):
+    original = fmu_module.FMUInstance.set_parameters
+
+    def failing(self, values):
+        if self.name == "c2":
+            raise self.error("fmi2SetReal", 3, variable="k")
+        return original(self, values)
+
+    monkeypatch.setattr(fmu_module.FMUInstance, "set_parameters", failing)
+    with pytest.raises(SimulationError) as info:
+        run(chain(fmus, n=2))
+    err = info.value
+    assert err.component == "c2" and err.variable == "k" and err.time == 0.0
+    assert "variable 'k'" in str(err) and len(err.result) == 0
+    assert not fmu_module._log_sinks
+
+
+def test_process_exits_cleanly_after_fatal_errors(fmus):
+    """After fmi2Fatal the instance is left alone (pythonfmu 0.7.0 has already released
+    its Python objects; freeing it again corrupted memory and crashed a later garbage
+    collection): runs, garbage collections and the interpreter's exit stay clean."""
+    script = textwrap.dedent(
+        f"""
+        import gc, sys
+        sys.path.insert(0, {str(Path(__file__).resolve().parent)!r})
+        sys.path.insert(0, {str(Path(__file__).resolve().parent / "fmu_src")!r})
+        import qf_test_build
+        from test_master import chain
+        from orchestrator.master import SimulationError, run
+        fmus = qf_test_build.build_test_fmus()
+        asm = chain(fmus, n=10)
+        for mode in (1, 0, 1, 1, 0, 1):
+            try:
+                run(asm, params={{"s.fail_at": 0.5, "s.fail_mode": mode}})
+            except SimulationError:
+                pass
+            gc.collect()
+            assert len(run(asm)) == 11
+            gc.collect()
+        print("clean")
+        """
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=120
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "clean"
+
+
+def test_start_time_offsets_the_grid(fmus):
+    r = run(chain(fmus, n=4, h=0.25, t0=10.0))
+    assert r["time"].tolist() == [10.0, 10.25, 10.5, 10.75, 11.0]
+    assert r["s.t_last"][1:].tolist() == [10.0, 10.25, 10.5, 10.75]
+
+
+def test_python_level_failure_becomes_simulation_error(fmus, monkeypatch):
+    original = fmu_module.FMUInstance.get_outputs
+
+    def broken(self, time=None):
+        if self.name == "p":
+            raise ValueError("boom")
+        return original(self, time)
+
+    monkeypatch.setattr(fmu_module.FMUInstance, "get_outputs", broken)
+    with pytest.raises(SimulationError) as info:
+        run(chain(fmus, n=2))
+    err = info.value
+    assert err.component == "p" and err.time == 0.0 and "ValueError: boom" in str(err)
+    assert len(err.result) == 0 and err.result.dtype.names[0] == "time"
+    assert not fmu_module._log_sinks
+
+
+def test_exit_hook_for_pythonfmu_state_is_harmless_mid_process(fmus):
+    """The atexit hook that releases pythonfmu's interpreter state in order (see
+    orchestrator.fmu) may run while libraries stay loaded: later runs still work."""
+    first = run(chain(fmus, n=3))
+    assert any("QfTestSource" in p for p in fmu_module._library_paths)
+    fmu_module._release_pythonfmu_states()
+    again = run(chain(fmus, n=3))
+    assert np.array_equal(first.view(np.float64), again.view(np.float64), equal_nan=True)
