@@ -26,7 +26,10 @@ that were NOT loaded from the FMU's resources, as JSON: must be ``{}``).
 
 from __future__ import annotations
 
+import ctypes
 import json
+import os
+import shutil
 import sys
 from pathlib import Path
 
@@ -103,7 +106,28 @@ def main(job_path: str, out_path: str) -> int:
     np.savez(out_path, y=np.asarray(y, dtype=float), y_replay=np.asarray(y_replay, dtype=float),
              status=status, log=np.asarray(log, dtype=object), outputs=np.asarray(outputs),
              foreign=json.dumps(foreign))
+    release_pythonfmu(Path(unzip) / "binaries")
+    shutil.rmtree(unzip, ignore_errors=True)
     return 0
+
+
+def release_pythonfmu(binaries: Path) -> None:
+    """Release pythonfmu 0.7.0's interpreter state before exit.
+
+    Its library cannot be unloaded, and at process exit its C++ static destructor
+    and its ``finalizePythonInterpreter`` run in the wrong order (a use after free
+    that can abort the process: "corrupted double-linked list"). Calling the
+    exported function first, while Python still runs, leaves nothing for the late
+    call. ``orchestrator.fmu`` does the same from an atexit hook.
+    """
+    for lib_path in binaries.rglob("*.so"):
+        try:
+            lib = ctypes.CDLL(str(lib_path), mode=os.RTLD_NOLOAD | os.RTLD_NOW)
+            fn = lib.finalizePythonInterpreter
+        except (OSError, AttributeError):
+            continue
+        fn.argtypes, fn.restype = [], None
+        fn()
 
 
 if __name__ == "__main__":

@@ -1,0 +1,134 @@
+"""What every experiment needs: a flight as one call, and independent flights in parallel.
+
+A flight is one master run of an assembly with overrides. Independent flights run
+in separate processes (SPEC §10: pythonfmu FMUs in threads are serialised by the
+GIL), one co-simulation per process at a time; results come back in job order, so
+a parallel study gives the same numbers as a serial one.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Callable, Mapping, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[2]
+ASSEMBLIES = REPO / "assemblies"
+PAPER_ASSEMBLY = ASSEMBLIES / "paper.toml"
+FMU_DIR = REPO / "fmus"
+
+POSITION_FMUS = {
+    "asmc": "PositionASMC.fmu",
+    "pid": "PositionPID.fmu",
+    "bs": "PositionBS.fmu",
+    "smc": "PositionSMC.fmu",
+}
+ATTITUDE_FMUS = {"mfismc": "AttitudeMFISMC.fmu", "pid": "AttitudePID.fmu"}
+
+
+@dataclass(frozen=True)
+class Flight:
+    """One run: an assembly, controller choices and overrides (all picklable).
+
+    Attributes
+    ----------
+    assembly : str
+        Path of the assembly file.
+    position, attitude : str or None
+        Keys of :data:`POSITION_FMUS` / :data:`ATTITUDE_FMUS`; None keeps the file's.
+    params : Mapping
+        ``{"component.parameter": value}`` applied after the swap.
+    t_end, dt : float or None
+    ordering : str or None
+    fmu_dir : str or None
+    record : tuple of str or None
+    label : str
+        Free text carried along (for tables and progress lines).
+    """
+
+    assembly: str = str(PAPER_ASSEMBLY)
+    position: str | None = None
+    attitude: str | None = None
+    params: Mapping = field(default_factory=dict)
+    t_end: float | None = None
+    dt: float | None = None
+    ordering: str | None = None
+    fmu_dir: str | None = None
+    record: tuple | None = None
+    label: str = ""
+
+
+def swap_roles(assembly, position=None, attitude=None, warn=None):
+    """Swap the FMU of the ``position`` / ``attitude`` role (flags override the file)."""
+    for role, choice, table in (("position", position, POSITION_FMUS),
+                                ("attitude", attitude, ATTITUDE_FMUS)):
+        if choice is None:
+            continue
+        if choice not in table:
+            raise ValueError(f"{role} controller {choice!r}: choose one of {sorted(table)}")
+        assembly, dropped = assembly.with_role_fmu(role, table[choice])
+        for comp, names in dropped.items():
+            if names and warn:
+                warn(f"{role} {choice}: {comp} does not declare {', '.join(names)}; dropped")
+    return assembly
+
+
+def build_assembly(f: Flight):
+    """The Assembly object a Flight describes (checked later by the master)."""
+    from ..assembly import load_assembly
+
+    a = load_assembly(f.assembly, fmu_dir=f.fmu_dir, check=False)
+    return swap_roles(a, f.position, f.attitude)
+
+
+def fly(f: Flight, progress: bool = False):
+    """Run one flight; returns the record (raises SimulationError on failure)."""
+    from .. import master
+
+    return master.run(build_assembly(f), params=dict(f.params) or None, t_end=f.t_end,
+                      dt=f.dt, ordering=f.ordering, record=f.record, progress=progress)
+
+
+def default_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+def parallel_map(fn: Callable, items: Sequence, workers: int | None = None,
+                 progress: Callable[[int, int, object], None] | None = None) -> list:
+    """``[fn(x) for x in items]`` in separate processes, results in input order.
+
+    ``fn`` must be a module-level function (picklable). ``workers=1`` runs in this
+    process (no pool). ``progress(done, total, item)`` is called as results arrive.
+    """
+    items = list(items)
+    workers = default_workers() if workers is None else workers
+    if workers <= 1 or len(items) <= 1:
+        out = []
+        for i, x in enumerate(items):
+            out.append(fn(x))
+            if progress:
+                progress(i + 1, len(items), x)
+        return out
+    import multiprocessing as mp
+
+    ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no inherited FMU state
+    results: list = [None] * len(items)
+    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as ex:
+        futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
+        from concurrent.futures import as_completed
+
+        for done, fut in enumerate(as_completed(futs), start=1):
+            i = futs[fut]
+            results[i] = fut.result()
+            if progress:
+                progress(done, len(items), items[i])
+    return results
+
+
+def log(msg: str) -> None:
+    """Progress lines go to stderr, results to files."""
+    print(msg, file=sys.stderr, flush=True)
+
