@@ -617,6 +617,9 @@ def load_assembly(
     AssemblyError
         On any error in the file or against the FMUs.
     """
+    if Path(path).suffix.lower() == ".ssp":  # an SSP archive: orchestrator/ssp.py reads it
+        from .ssp import load_ssp
+        return load_ssp(path, fmu_dir=fmu_dir, check=check)
     path = Path(path)
     try:
         with path.open("rb") as handle:

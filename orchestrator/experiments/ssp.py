@@ -1,0 +1,60 @@
+"""``quadfmu export-ssp``: write an assembly (and its FMUs) as an SSP 1.0 archive.
+
+``quadfmu simulate --assembly FILE.ssp`` runs such an archive, or one written by another
+tool (:func:`orchestrator.ssp.read_ssp`; the supported subset is in ``docs/ssp.md``).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from .common import ATTITUDE_FMUS, PAPER_ASSEMBLY, POSITION_FMUS
+
+
+def cmd_export_ssp(args) -> int:
+    """Write the assembly, with the flags' swaps and overrides applied, as an SSP."""
+    from .. import assembly as asm
+    from ..cli import apply_swaps, parse_sets
+    from ..ssp import write_ssp
+
+    try:
+        a = asm.load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
+        a = apply_swaps(a, args.position, args.attitude)
+        params = parse_sets(args.set)
+        if params:
+            a = a.with_parameters(params)
+        a = a.with_experiment(t_end=args.t_end, step=args.dt, ordering=args.ordering)
+        out = write_ssp(a, Path(args.out))
+    except (ValueError, OSError, asm.AssemblyError) as exc:
+        print(f"quadfmu: error: {exc}", file=sys.stderr)
+        return 2
+    order = " -> ".join(a.experiment.order) if a.experiment.order else "none"
+    print(f"wrote {out} ({len(a.components)} components, {len(a.links())} connections, "
+          f"{a.experiment.ordering}, order {order})")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``export-ssp`` verb."""
+    p = subparsers.add_parser(
+        "export-ssp", help="write an assembly and its FMUs as an SSP 1.0 archive",
+        description="Write the assembly as an SSP 1.0 archive: SystemStructure.ssd "
+                    "(components, connectors, connections, parameter bindings; step, "
+                    "ordering and Gauss-Seidel order as an org.quadfmu annotation) and the "
+                    "FMUs under resources/. Run it with 'quadfmu simulate --assembly FILE.ssp'.",
+    )
+    p.add_argument("--assembly", default=str(PAPER_ASSEMBLY),
+                   help="assembly TOML or SSP (default: assemblies/paper.toml)")
+    p.add_argument("--out", required=True, help="the .ssp file to write")
+    p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
+    p.add_argument("--position", choices=sorted(POSITION_FMUS), default=None,
+                   help="swap the position controller")
+    p.add_argument("--attitude", choices=sorted(ATTITUDE_FMUS), default=None,
+                   help="swap the attitude controller")
+    p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
+                   help="bind a parameter (repeatable)")
+    p.add_argument("--t-end", type=float, default=None, help="stop time, s")
+    p.add_argument("--dt", type=float, default=None, help="base communication step, s")
+    p.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
+    p.set_defaults(func=cmd_export_ssp)
