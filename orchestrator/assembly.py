@@ -69,12 +69,12 @@ import json
 import math
 import os
 import re
-import tempfile
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
+from .files import atomic_write
 from .fmu import FMUFormatError, FMUInfo, coerce_value, fmu_info
 
 try:
@@ -1000,22 +1000,5 @@ def write_assembly(assembly: Assembly, path: str | os.PathLike) -> Path:
     path = Path(path)
     text = dumps_assembly(assembly, base_dir=path.parent)
     tomllib.loads(text)  # never write a file we cannot read back
-    _atomic_write_text(path, text)
+    atomic_write(path, text)
     return path
-
-
-def _atomic_write_text(path: Path, text: str) -> None:
-    folder = path.parent if str(path.parent) else Path(".")
-    handle = tempfile.NamedTemporaryFile(
-        "w", encoding="utf-8", dir=folder, prefix=f".{path.name}.", suffix=".tmp",
-        delete=False, newline="\n",
-    )
-    try:
-        with handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(handle.name, path)
-    except BaseException:
-        Path(handle.name).unlink(missing_ok=True)
-        raise

@@ -21,12 +21,12 @@ import io
 import json
 import os
 import re
-import tempfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from pathlib import Path
-from typing import IO
 
 import numpy as np
+
+from .files import atomic_write_with
 
 __all__ = ["read_csv", "read_npz", "to_2d", "write_csv", "write_npz"]
 
@@ -62,24 +62,6 @@ def _from_2d(names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
     return values.view(dtype).reshape(values.shape[0])
 
 
-def _atomic_write(path: str | os.PathLike, write: Callable[[IO[bytes]], None]) -> Path:
-    path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    handle = tempfile.NamedTemporaryFile(
-        "wb", dir=folder, prefix=f".{path.name}.", suffix=".tmp", delete=False
-    )
-    try:
-        with handle:
-            write(handle)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(handle.name, path)
-    except BaseException:
-        Path(handle.name).unlink(missing_ok=True)
-        raise
-    return path
-
-
 def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     """Write a record as CSV (header, ``%.17g``, NaN as an empty field), atomically.
 
@@ -102,7 +84,7 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
         np.savetxt(text, values, fmt="%.17g", delimiter=",")
     body = text.getvalue().replace("nan", "")  # %.17g writes every NaN as 'nan'
     data = (",".join(names) + "\n" + body).encode("utf-8")
-    return _atomic_write(path, lambda handle: handle.write(data))
+    return atomic_write_with(path, lambda handle: handle.write(data))
 
 
 def read_csv(path: str | os.PathLike) -> np.ndarray:
@@ -137,7 +119,7 @@ def write_npz(
     arrays = {"record": np.ascontiguousarray(result)}
     if metadata is not None:
         arrays["metadata"] = np.array(json.dumps(dict(metadata), sort_keys=True))
-    return _atomic_write(path, lambda handle: np.savez(handle, **arrays))
+    return atomic_write_with(path, lambda handle: np.savez(handle, **arrays))
 
 
 def read_npz(path: str | os.PathLike) -> tuple[np.ndarray, dict]:

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-import json
-import os
 from pathlib import Path
 
 import numpy as np
 
 from . import metrics as mt
+from .files import atomic_write_json
 
 # The paper's Table 2 (RMS over 0-100 s, m)
 PAPER_TABLE2 = {
@@ -29,9 +28,7 @@ def _plt():
 
 
 def write_json(obj, path: Path) -> None:
-    tmp = Path(str(path) + ".tmp")
-    tmp.write_text(json.dumps(obj, indent=2, sort_keys=True, default=float) + "\n")
-    os.replace(tmp, path)
+    atomic_write_json(path, obj, default=float)
 
 
 def _has(rec, *cols):

@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write
 from ..metrics import DEFAULT_ROLES, Roles
 from .common import FMU_DIR, PAPER_ASSEMBLY, REPO, Flight, log
 
@@ -679,17 +680,6 @@ def defaults_text(F1, G, source: str) -> str:
     )
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(text, encoding="utf-8")
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def source_line(result: IdentifyResult, command: str) -> str:
     """The ``source`` string of identified.json / mfismc_defaults.json."""
     o = result.options
@@ -723,7 +713,7 @@ def update_defaults(F1, G, source: str, path: str | os.PathLike | None = None) -
     """
     check_G(G, 0)
     path = DEFAULTS_FILE if path is None else Path(path)
-    _atomic_write(path, defaults_text(F1, G, source))
+    atomic_write(path, defaults_text(F1, G, source))
     return path
 
 
@@ -916,10 +906,10 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, command: str) 
         "wall_time_s": result.wall_time_s,
         "iterations": [it.to_json() for it in result.iterations],
     }, out / "iterations.json")
-    _atomic_write(out / "identified.json",
+    atomic_write(out / "identified.json",
                   defaults_text(result.F1, result.G, source_line(result, command)))
     plot_iterations(result, out / "iterations.png")
-    _atomic_write(out / "identify.md", report_md(result, s, command))
+    atomic_write(out / "identify.md", report_md(result, s, command))
     write_json(s, out / "summary.json")
     return s
 
