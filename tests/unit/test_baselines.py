@@ -1,8 +1,10 @@
 """Baseline controllers' pure laws: position PID, backstepping, SMC and the attitude PID.
 
 Pure Python (no FMU is built or loaded): commands on hand-computed inputs, anti-windup,
-initial outputs, state round trips, parameter checks, the FMU scripts' declarations, and
-closed-loop sanity on a point mass (position) and a rigid body (attitude).
+initial outputs, state round trips, parameter checks, the FMU scripts' declarations, the
+default gains read from ``baseline_gains.json``, and closed-loop sanity on a point mass
+(position) and a rigid body (attitude). Tests that need particular gains pass them
+explicitly (the hand-picked placeholders); the closed-loop ones fly the defaults.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from controller_fmu.laws.common import ATTITUDE_INPUTS, POSITION_INPUTS
 from controller_fmu.position_bs import PositionBS
 from controller_fmu.position_pid import PositionPID
 from controller_fmu.position_smc import PositionSMC
+from orchestrator.experiments.tune_baselines import PLACEHOLDERS
 
 G = 9.81
 M_NOM = 1.5
@@ -115,7 +118,7 @@ def test_position_law_at_rest_on_reference_hovers(name):
 
 
 def test_position_tilt_clip_keeps_thrust():
-    law = backstepping.make_law({"tilt_max": 0.2})
+    law = backstepping.make_law({**PLACEHOLDERS["bs"], "tilt_max": 0.2})
     out = law.step(0.0, H, pos_inputs(pos=(-5.0, 0.0, 0.0)))  # large +x error
     a = np.array([(1 + 2 * 2) * 5.0, 0.0, 0.0])
     T = M_NOM * math.hypot(a[0], G)
@@ -176,7 +179,8 @@ def test_attitude_pid_wraps_the_yaw_error():
 
 
 def test_pid_integrator_is_clamped():
-    law = pid.make_position_law({"i_max_x": 0.5, "i_max_y": 0.3, "i_max_z": 0.7})
+    law = pid.make_position_law(
+        {**PLACEHOLDERS["pid"], "i_max_x": 0.5, "i_max_y": 0.3, "i_max_z": 0.7})
     u = pos_inputs(pos=(-0.02, 0.02, -0.02))  # small errors: no saturation
     for k in range(5000):
         law.step(k * H, H, u)
@@ -184,7 +188,7 @@ def test_pid_integrator_is_clamped():
 
 
 def test_pid_conditional_integration_freezes_into_tilt_saturation():
-    law = pid.make_position_law({"tilt_max": 0.05, "ki_y": 0.0})
+    law = pid.make_position_law({**PLACEHOLDERS["pid"], "tilt_max": 0.05, "ki_y": 0.0})
     u = pos_inputs(pos=(-1.0, 0.0, 0.0))  # ax = 12 m/s2: theta clipped at 0.05
     _, _, thetad = law.step(0.0, H, u)
     assert thetad == 0.05
@@ -198,7 +202,7 @@ def test_pid_conditional_integration_freezes_into_tilt_saturation():
 
 
 def test_pid_conditional_integration_freezes_at_minimum_thrust():
-    law = pid.make_position_law({"kp_z": 1.0})
+    law = pid.make_position_law({**PLACEHOLDERS["pid"], "kp_z": 1.0})
     T, _, _ = law.step(0.0, H, pos_inputs(pos=(0.0, 0.0, 9.5)))  # az = -9.5: T at T_min
     assert_allclose(T, 0.1 * M_NOM * G, rtol=1e-12, atol=0)
     assert law.get_state()["q"] == [0.0, 0.0, 0.0]
@@ -294,6 +298,63 @@ def test_fmu_declarations_match_the_law(cls):
     assert cls.DESCRIPTION
 
 
+# --------------------------------------------------------------------------- default gains
+
+PARAM_CLASSES = {"pid": pid.PositionPIDParams, "bs": backstepping.PositionBSParams,
+                 "smc": smc.PositionSMCParams}
+
+
+@pytest.mark.parametrize("law", sorted(PARAM_CLASSES))
+def test_default_gains_are_the_committed_file(law):
+    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    gains = data["gains"][law]
+    defaults = {f.name: f.default for f in fields(PARAM_CLASSES[law])}
+    assert set(gains) == set(PLACEHOLDERS[law])  # the file holds every gain, nothing else
+    assert {k: defaults[k] for k in gains} == gains
+    assert (defaults["m_nom"], defaults["g"], defaults["tilt_max"]) == (1.5, 9.81, 0.5)
+
+
+def test_gains_file_is_never_a_detuning():
+    """The committed file records its tuning: no baseline scored worse than its placeholders."""
+    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    for law, s in data.get("tuning", {}).items():
+        if s["choice"] == "tuned":
+            assert s["J_tuned"] < s["J_placeholder"], law
+            assert s["J_tuned_2x"] <= s["J_placeholder_2x"], law
+        else:
+            assert data["gains"][law] == PLACEHOLDERS[law], law
+
+
+@pytest.mark.parametrize(
+    "edit, match",
+    [
+        (lambda d: d["gains"].pop("bs"), r"no gains for the position baseline 'bs'"),
+        (lambda d: d["gains"]["bs"].pop("c2_z"), r"missing: c2_z"),
+        (lambda d: d["gains"]["bs"].update(c3_x=1.0), r"unknown: c3_x"),
+        (lambda d: d["gains"]["bs"].update(c1_x="2"), r"bs\.c1_x='2' is not a finite number"),
+        (lambda d: d["gains"]["bs"].update(c1_x=True), r"bs\.c1_x=True is not a finite"),
+    ],
+)
+def test_gains_file_errors_name_the_problem(tmp_path, edit, match):
+    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    edit(data)
+    p = tmp_path / "gains.json"
+    p.write_text(json.dumps(data))
+    with pytest.raises(ValueError, match=match):
+        pid.load_baseline_gains("bs", backstepping.GAIN_FIELDS, p)
+
+
+def test_gains_file_rejects_non_finite(tmp_path):
+    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    data["gains"]["smc"]["k_z"] = float("inf")
+    p = tmp_path / "gains.json"
+    p.write_text(json.dumps(data))  # JSON 'Infinity'
+    with pytest.raises(ValueError, match=r"smc\.k_z=inf is not a finite number"):
+        pid.load_baseline_gains("smc", smc.GAIN_FIELDS, p)
+    assert pid.load_baseline_gains("pid", pid.GAIN_FIELDS, p) == {
+        k: float(v) for k, v in data["gains"]["pid"].items()}
+
+
 def test_position_ports_are_the_spec_ports():
     assert POSITION_INPUTS == (
         "xd", "yd", "zd", "vxd", "vyd", "vzd", "axd", "ayd", "azd", "psid", "dpsid", "ddpsid",
@@ -352,8 +413,10 @@ def test_position_pid_integral_removes_a_mass_error():
     assert_allclose(err[-1], 0.0, rtol=0, atol=1e-3)
     # the z integral term carries g·(m/m_nom − 1)
     assert_allclose(law.get_state()["q"][2], 0.2 * G, rtol=2e-3)
+    bs = backstepping.PositionBSParams()
     bs_err, _ = fly_point_mass(backstepping.make_law({}), target, 0.0, 1.2 * M_NOM, 10.0)
-    assert bs_err[-1] > 0.1  # the nominal-model BS keeps a steady z error (no integral)
+    # the nominal-model BS keeps a steady z error (no integral): kp_z·e_z = g·(m/m_nom − 1)
+    assert_allclose(bs_err[-1], 0.2 * G / (1 + bs.c1_z * bs.c2_z), rtol=0.02)
 
 
 def fly_rigid_body(law, sp, dpsid, t_end, h=1e-3):
@@ -384,3 +447,62 @@ def test_attitude_pid_yaw_ramp_error_and_feedforward():
     e1 = fly_rigid_body(pid.make_attitude_law({"rate_ff": 1}), np.zeros(3), 0.2, 6.0)
     assert_allclose(e0[-1, 2], 0.2 / 3.8, rtol=0.02)
     assert_allclose(e1[-1, 2], 0.0, rtol=0, atol=1e-4)
+
+
+# --------------------------------------------------------------------------- tuning procedure
+
+
+def test_tuning_grid_time_scales_the_placeholders():
+    from orchestrator.experiments import tune_baselines as tb
+
+    g = tb.scaled("pid", 2.0, 0.5)
+    p = PLACEHOLDERS["pid"]
+    assert g["kp_x"] == g["kp_y"] == 4 * p["kp_x"] and g["kd_x"] == 2 * p["kd_x"]
+    assert g["ki_y"] == 8 * p["ki_y"]
+    assert g["kp_z"] == p["kp_z"] / 4 and g["ki_z"] == p["ki_z"] / 8
+    assert g["i_max_x"] == p["i_max_x"] and g["i_max_z"] == p["i_max_z"]  # not scaled
+    # SMC: every pole scales with s (k/phi and lam both by s)
+    s = tb.scaled("smc", 3.0, 1.0)
+    q = PLACEHOLDERS["smc"]
+    assert_allclose(s["k_x"] / s["phi_x"], 3 * q["k_x"] / q["phi_x"], rtol=1e-12)
+    assert s["lam_y"] == 3 * q["lam_y"] and s["k_z"] == q["k_z"]
+    assert tb.scaled("bs", 1.0, 1.0) == PLACEHOLDERS["bs"]
+
+
+def test_tuning_knobs_tie_x_and_y_and_cover_every_gain():
+    from orchestrator.experiments import tune_baselines as tb
+
+    for law, knobs in tb.KNOBS.items():
+        fields_ = [f for k in knobs for f in k.fields]
+        assert sorted(fields_) == sorted(PLACEHOLDERS[law]), law
+        for k in knobs:
+            assert len(k.fields) == (2 if k.group == "xy" else 1)
+    v = tb.knobs_of("bs", PLACEHOLDERS["bs"])
+    assert tb.gains_from_knobs("bs", PLACEHOLDERS["bs"], v) == PLACEHOLDERS["bs"]
+
+
+def test_tuning_score_and_options():
+    from orchestrator.experiments import tune_baselines as tb
+
+    rec = np.zeros(4, dtype=[(n, float) for n in tb.RECORD])
+    rec["trajectory.xd"] = [0.3, 0.0, 0.0, 0.0]  # rms 0.15
+    rec["plant.z"] = [0.0, 0.4, 0.0, 0.0]  # rms 0.2
+    s = tb.score(rec)
+    assert_allclose([s["rms_ex"], s["rms_ey"], s["rms_ez"], s["J"]], [0.15, 0.0, 0.2, 0.25])
+    with pytest.raises(ValueError, match="include 1.0"):
+        tb.TuneOptions(out="x", grid=(0.5, 2.0))
+    with pytest.raises(ValueError, match="unknown baseline"):
+        tb.TuneOptions(out="x", laws=("lqr",))
+
+
+def test_gains_file_text_is_deterministic_and_loadable(tmp_path):
+    from orchestrator.experiments import tune_baselines as tb
+
+    opts = tb.TuneOptions(out=str(tmp_path))
+    summary = {"bs": {"choice": "tuned", "J_placeholder": 0.2, "J_tuned": 0.1}}
+    a = tb.gains_file_text(PLACEHOLDERS, summary, opts)
+    assert a == tb.gains_file_text(dict(PLACEHOLDERS), dict(summary), opts)
+    p = tmp_path / "g.json"
+    p.write_text(a)
+    assert pid.load_baseline_gains("smc", smc.GAIN_FIELDS, p) == PLACEHOLDERS["smc"]
+    assert json.loads(a)["tuning"] == summary

@@ -13,9 +13,12 @@ u1 = m_nom·(a + [0, 0, g]); drag and d1 are unknown to the controller). Backste
    gives V̇ = −c1·z1² − c2·z2² < 0 (exponential stability of (z1, z2) = 0).
 
 In error terms this is a PD with feedforward, a = ẍd + (1 + c1·c2)·e + (c1 + c2)·ė,
-whose error poles are the roots of s² + (c1 + c2)·s + 1 + c1·c2. Defaults c1 = c2 = 2
-(x, y: poles −2 ± i) and c1 = c2 = 3 (z: −3 ± i), the same bandwidths as the PID
-defaults; placeholders for the documented tuning. No internal state.
+whose error poles are the roots of s² + (c1 + c2)·s + 1 + c1·c2. Default gains are the
+tuned ones of ``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``,
+SPEC §6). The tuning starts from hand-picked placeholders
+(``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): c1 = c2 = 2 (x, y: poles
+−2 ± i) and c1 = c2 = 3 (z: −3 ± i), the same bandwidths as the PID's placeholders. No
+internal state.
 """
 
 from __future__ import annotations
@@ -31,18 +34,26 @@ from .common import (
     check_positive,
     params_from,
 )
+from .pid import load_baseline_gains
+
+#: the gain fields of this law in ``baseline_gains.json``
+GAIN_FIELDS = ("c1_x", "c1_y", "c1_z", "c2_x", "c2_y", "c2_z")
+_D = load_baseline_gains("bs", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
 class PositionBSParams:
-    """Gains and nominal model of the position backstepping law."""
+    """Gains and nominal model of the position backstepping law.
 
-    c1_x: float = 2.0
-    c1_y: float = 2.0
-    c1_z: float = 3.0
-    c2_x: float = 2.0
-    c2_y: float = 2.0
-    c2_z: float = 3.0
+    The gain defaults are read from ``baseline_gains.json`` at import.
+    """
+
+    c1_x: float = _D["c1_x"]
+    c1_y: float = _D["c1_y"]
+    c1_z: float = _D["c1_z"]
+    c2_x: float = _D["c2_x"]
+    c2_y: float = _D["c2_y"]
+    c2_z: float = _D["c2_z"]
     m_nom: float = 1.5
     g: float = 9.81
     tilt_max: float = 0.5

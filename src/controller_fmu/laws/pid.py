@@ -21,11 +21,14 @@ Position PID (SPEC §6, the paper gives no gains)
       The x and y axes are saturated when φd or θd was clipped to ``tilt_max``; the z
       axis when T was raised to T_min = 0.1·m_nom·g.
 
-    Default gains place the three closed-loop poles of each axis' error dynamics
-    (s³ + kd s² + kp s + ki, the double integrator with the nominal model) at −ω:
-    kd = 3ω, kp = 3ω², ki = ω³, with ω = 2 rad/s for x, y (well below the attitude
+    Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
+    (``quadfmu tune-baselines``, SPEC §6; see :func:`load_baseline_gains`). The tuning
+    starts from hand-picked placeholders (``orchestrator.experiments.tune_baselines.
+    PLACEHOLDERS``), which place the three closed-loop poles of each axis' error
+    dynamics (s³ + kd s² + kp s + ki, the double integrator with the nominal model) at
+    −ω: kd = 3ω, kp = 3ω², ki = ω³, with ω = 2 rad/s for x, y (well below the attitude
     loop's ≈ 9 rad/s, as x, y act through the tilt) and ω = 3 rad/s for z (acts directly
-    through T). They are hand-picked placeholders for the documented tuning (SPEC §6).
+    through T).
 
 Attitude PID (paper §4, the comparison of Figs. 5–7)
     Angle loop (per axis, on the raw set-points φd, θd, ψd):
@@ -46,8 +49,10 @@ Attitude PID (paper §4, the comparison of Figs. 5–7)
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 from .common import (
     ATTITUDE_INPUTS,
@@ -66,23 +71,83 @@ from .common import (
 
 TWO_PI = 2.0 * math.pi
 
+#: The one file of the position baselines' default gains (written by
+#: ``quadfmu tune-baselines --update-defaults``, bundled into every FMU).
+BASELINE_GAINS_PATH = Path(__file__).resolve().parent.parent / "data" / "baseline_gains.json"
+
+
+def load_baseline_gains(law: str, names, path=None) -> dict:
+    """Default gains of one position baseline from :data:`BASELINE_GAINS_PATH`.
+
+    Parameters
+    ----------
+    law : {"pid", "bs", "smc"}
+        Key of the baseline in the file.
+    names : sequence of str
+        The gain fields the law expects; the file must give exactly these.
+    path : str or pathlib.Path, optional
+        Another file of the same layout (default :data:`BASELINE_GAINS_PATH`).
+
+    Returns
+    -------
+    dict
+        ``{name: float}`` in ``names`` order.
+
+    Raises
+    ------
+    ValueError
+        When the law is missing, a gain is missing or unknown, or a value is not a
+        finite number.
+    """
+    path = BASELINE_GAINS_PATH if path is None else Path(path)
+    with open(path, encoding="utf-8") as f:
+        data = json.load(f)
+    gains = data.get("gains", {}).get(law)
+    if not isinstance(gains, dict):
+        raise ValueError(f"{path}: no gains for the position baseline {law!r}")
+    missing = [n for n in names if n not in gains]
+    extra = sorted(set(gains) - set(names))
+    if missing or extra:
+        raise ValueError(
+            f"{path}: gains of {law!r} must be exactly {', '.join(names)}"
+            f" (missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'})"
+        )
+    out = {}
+    for n in names:
+        v = gains[n]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{path}: gain {law}.{n}={v!r} is not a finite number")
+        out[n] = float(v)
+    return out
+
+
+#: the gain fields of the position PID in ``baseline_gains.json``
+GAIN_FIELDS = (
+    "kp_x", "kp_y", "kp_z", "kd_x", "kd_y", "kd_z", "ki_x", "ki_y", "ki_z",
+    "i_max_x", "i_max_y", "i_max_z",
+)  # fmt: skip
+_D = load_baseline_gains("pid", GAIN_FIELDS)
+
 
 @dataclass(frozen=True)
 class PositionPIDParams:
-    """Gains and nominal model of the position PID (see the module docstring)."""
+    """Gains and nominal model of the position PID (see the module docstring).
 
-    kp_x: float = 12.0
-    kp_y: float = 12.0
-    kp_z: float = 27.0
-    kd_x: float = 6.0
-    kd_y: float = 6.0
-    kd_z: float = 9.0
-    ki_x: float = 8.0
-    ki_y: float = 8.0
-    ki_z: float = 27.0
-    i_max_x: float = 2.0
-    i_max_y: float = 2.0
-    i_max_z: float = 4.0
+    The gain defaults are read from :data:`BASELINE_GAINS_PATH` at import.
+    """
+
+    kp_x: float = _D["kp_x"]
+    kp_y: float = _D["kp_y"]
+    kp_z: float = _D["kp_z"]
+    kd_x: float = _D["kd_x"]
+    kd_y: float = _D["kd_y"]
+    kd_z: float = _D["kd_z"]
+    ki_x: float = _D["ki_x"]
+    ki_y: float = _D["ki_y"]
+    ki_z: float = _D["ki_z"]
+    i_max_x: float = _D["i_max_x"]
+    i_max_y: float = _D["i_max_y"]
+    i_max_z: float = _D["i_max_z"]
     m_nom: float = 1.5
     g: float = 9.81
     tilt_max: float = 0.5

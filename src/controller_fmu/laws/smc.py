@@ -11,12 +11,16 @@ finite time when k > |δ|; on the surface e decays as e^(−λt). Inside the lay
 linear: a PD with kd = λ + k/φ_b, kp = λ·k/φ_b, error poles −λ and −k/φ_b.
 
 Linear surface, no state constraint (no sat_L, no gate H) and no RBFNN: the proposed
-controller of SPEC §4 without its additions. Defaults: λ = 2, k = 1.5 m/s², φ_b = 0.5 m/s
-for x, y (poles −2, −3) and λ = 3, k = 3 m/s², φ_b = 0.3 m/s for z (poles −3, −10);
-k is two orders above the paper's d1 amplitudes. x, y act through the attitude loop
-(≈ 9 rad/s with the attitude PID): a faster x–y pole (−5, with φ_b = 0.4, k = 2) ran into
-a 0.06 m limit cycle on the circle in a prototype, so the x–y poles stay at ≤ 3 rad/s.
-Placeholders for the documented tuning. No internal state.
+controller of SPEC §4 without its additions. Default gains are the tuned ones of
+``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``, SPEC §6). The
+tuning starts from hand-picked placeholders
+(``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): λ = 2, k = 1.5 m/s²,
+φ_b = 0.5 m/s for x, y (poles −2, −3) and λ = 3, k = 3 m/s², φ_b = 0.3 m/s for z (poles
+−3, −10); k is two orders above the paper's d1 amplitudes. x, y act through the attitude
+loop (≈ 9 rad/s with the attitude PID): a faster x–y pole (−5, with
+φ_b = 0.4, k = 2) ran into a 0.06 m limit cycle on the circle in a prototype with the
+attitude PID, which is why the placeholders keep the x–y poles at ≤ 3 rad/s. No internal
+state.
 """
 
 from __future__ import annotations
@@ -32,21 +36,31 @@ from .common import (
     check_positive,
     params_from,
 )
+from .pid import load_baseline_gains
+
+#: the gain fields of this law in ``baseline_gains.json``
+GAIN_FIELDS = (
+    "lam_x", "lam_y", "lam_z", "k_x", "k_y", "k_z", "phi_x", "phi_y", "phi_z",
+)  # fmt: skip
+_D = load_baseline_gains("smc", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
 class PositionSMCParams:
-    """Gains and nominal model of the conventional position SMC."""
+    """Gains and nominal model of the conventional position SMC.
 
-    lam_x: float = 2.0
-    lam_y: float = 2.0
-    lam_z: float = 3.0
-    k_x: float = 1.5
-    k_y: float = 1.5
-    k_z: float = 3.0
-    phi_x: float = 0.5
-    phi_y: float = 0.5
-    phi_z: float = 0.3
+    The gain defaults are read from ``baseline_gains.json`` at import.
+    """
+
+    lam_x: float = _D["lam_x"]
+    lam_y: float = _D["lam_y"]
+    lam_z: float = _D["lam_z"]
+    k_x: float = _D["k_x"]
+    k_y: float = _D["k_y"]
+    k_z: float = _D["k_z"]
+    phi_x: float = _D["phi_x"]
+    phi_y: float = _D["phi_y"]
+    phi_z: float = _D["phi_z"]
     m_nom: float = 1.5
     g: float = 9.81
     tilt_max: float = 0.5
