@@ -26,11 +26,16 @@ G_DIAG = (1 / JX, 0.0, 0.0, 0.0, 1 / JY, 0.0, 0.0, 0.0, 1 / JZ)
 
 
 # -- defaults file -----------------------------------------------------------------------
-def test_defaults_file_is_the_physics_prior():
+def test_defaults_file_is_an_identified_model_near_the_physics_prior():
+    """The shipped F1, G come from Algorithm 1 (quadfmu identify --update-defaults): G near
+    diag(1/J) (within 1 % on the diagonal, off-diagonal below 1 % of it), well conditioned."""
     d = load_defaults()
-    assert np.array(d["F1"]).shape == (3, 6) and np.array(d["G"]).shape == (3, 3)
-    assert_allclose(d["F1"], np.zeros((3, 6)), rtol=0, atol=0)
-    assert_allclose(np.array(d["G"]).ravel(), G_DIAG, rtol=1e-15, atol=0)
+    F1, G = np.array(d["F1"]), np.array(d["G"])
+    assert F1.shape == (3, 6) and G.shape == (3, 3)
+    assert_allclose(np.diag(G), np.diag(np.reshape(G_DIAG, (3, 3))), rtol=1e-2, atol=0)
+    off = np.abs(G - np.diag(np.diag(G))).max(axis=1) / np.abs(np.diag(G))
+    assert (off < 1e-2).all()
+    assert np.isfinite(F1).all() and np.linalg.cond(G) < 10
     assert d["source"]
     p = MFISMCParams()
     assert p.F1 == tuple(np.ravel(d["F1"])) and p.G == tuple(np.ravel(d["G"]))
@@ -47,7 +52,7 @@ def test_defaults_file_with_a_wrong_shape_is_refused(tmp_path):
 # -- eq. (33) ----------------------------------------------------------------------------
 def test_torque_hand_computed_with_the_physics_prior():
     """F1 = 0, G = diag(1/J); first step: the differentiator sits at its input at rest."""
-    law = MFISMCLaw(MFISMCParams())
+    law = MFISMCLaw(MFISMCParams(F1=(0.0,) * 18, G=G_DIAG))
     u = [0.2, -0.1, 0.3, 0.05, -0.02, 0.1, 0.6, 0.25, 0.3, -0.2, 0.1]
     Mx, My, Mz, phf, thf, dphf, dthf = law.step(0.0, 1e-3, u)
     assert (phf, thf, dphf, dthf) == (0.2, -0.1, 0.0, 0.0)
