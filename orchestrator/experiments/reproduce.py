@@ -43,14 +43,13 @@ def steps(out: Path, full: bool, seeds: int) -> list[Step]:
     ]
     if full:
         s.append(Step("tune-baselines", "Tuning of the position baselines (spiral flight)",
-                      ("tune-baselines", *common), "tune_baselines.md"))
+                      ("tune-baselines", *common), "tuning.md"))
     s += [
-        Step("compare", "Table 2 and Figs. 3, 5, 6: all controllers, nominal",
-             ("compare", "--seeds", str(seeds), *common), "table2.md"),
-        Step("compare-noise", "Fig. 7: measurement noise (variance 2.5e-5 rad²)",
-             ("compare", "--noise", "--seeds", str(seeds), *common), "table2.md"),
+        Step("compare", "Table 2, Figs. 3, 5, 6 (nominal) and Fig. 7 (measurement noise, "
+             "variance 2.5e-5 rad²): all controllers",
+             ("compare", "--noise", "--seeds", str(seeds), *common), "report.md"),
         Step("compare-mass20", "Mass under-estimate: every controller believes m = 1.2 kg",
-             ("compare", "--scenario", "mass-20", "--seeds", str(seeds), *common), "table2.md"),
+             ("compare", "--scenario", "mass-20", "--seeds", str(seeds), *common), "report.md"),
     ]
     if full:
         s.append(Step("tune", "SARSA tuning of the MFISMC gains (Fig. 8)",
@@ -70,7 +69,7 @@ def _run(argv, cwd: Path, log_path: Path) -> tuple[int, float]:
 
 
 def _demote_headings(text: str) -> str:
-    return "\n".join("#" + line if line.startswith("#") else line for line in text.splitlines())
+    return "\n".join("##" + line if line.startswith("#") else line for line in text.splitlines())
 
 
 def _relink(text: str, folder: str) -> str:
