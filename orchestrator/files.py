@@ -15,6 +15,7 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[IO[bytes]], None
     """Call ``write(handle)`` on a binary temporary file, then move it to ``path``."""
     path = Path(path)
     folder = path.parent if str(path.parent) else Path(".")
+    folder.mkdir(parents=True, exist_ok=True)
     handle = tempfile.NamedTemporaryFile(
         "wb", dir=folder, prefix=f".{path.name}.", suffix=".tmp", delete=False
     )
@@ -23,6 +24,7 @@ def atomic_write_with(path: str | os.PathLike, write: Callable[[IO[bytes]], None
             write(handle)
             handle.flush()
             os.fsync(handle.fileno())
+        os.chmod(handle.name, 0o644)  # a temporary file is created 0600
         os.replace(handle.name, path)
     except BaseException:
         Path(handle.name).unlink(missing_ok=True)

@@ -35,7 +35,6 @@ import io
 import json
 import math
 import os
-import tempfile
 import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
@@ -43,6 +42,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import atomic_write as atomic_write_text
 from .common import PAPER_ASSEMBLY, REPO, Flight, fly, log, parallel_map
 
 SCENARIOS = ("nominal", "mass-20")
@@ -291,23 +291,6 @@ def run_job(job: Job) -> dict:
 
 
 # --------------------------------------------------------------------------- tables
-
-
-def atomic_write_text(path, text: str) -> Path:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
 
 
 def _is_num(v) -> bool:

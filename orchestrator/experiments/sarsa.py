@@ -50,8 +50,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -59,6 +57,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import files
 from .common import PAPER_ASSEMBLY, REPO, Flight, build_assembly, fly, log, parallel_map
 
 #: channels: (angle, rate) error names; the learner of channel l tunes k1_l and tau_l
@@ -498,22 +497,8 @@ def agent_step(st: AgentState, options: SarsaOptions, baseline: Baseline, env: E
 
 
 def atomic_write_json(path: Path, obj) -> None:
-    """Write JSON to ``path`` through a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as f:
-            json.dump(obj, f, indent=1)
-            f.write("\n")
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes it 0600
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    """JSON (indent 1, keys in insertion order) written atomically."""
+    files.atomic_write_json(path, obj, indent=1, sort_keys=False)
 
 
 def agent_paths(out: Path, index: int) -> tuple[Path, Path]:
