@@ -880,8 +880,11 @@ def write_report(out: Path, summary: Mapping) -> None:
                          "any channel (paired change above).")
     lines += [
         "", "## Figures", "",
-        "- `learning_curve.png`: reward and S̄ per channel vs episode (one line per agent).",
-        "- `fig8_mae.png`: MAEs before/after per channel (the paper's Fig. 8).", "",
+        *((["Reward and S̄ per channel vs episode (one line per agent):", "",
+            "![learning curve](learning_curve.png)", ""])
+          if (out / "learning_curve.png").exists() else []),
+        "MAEs before/after per channel (the paper's Fig. 8):", "",
+        "![Fig. 8](fig8_mae.png)", "",
         "## Files", "",
         "- `tuned.json`: the chosen k1, τ (AttitudeMFISMC parameter names).",
         "- `summary.json`: every figure of this page; `original.json`: the baseline flight.",
