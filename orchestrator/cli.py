@@ -122,6 +122,19 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def add_run_arguments(p, set_help: str) -> None:
+    """The options every verb that runs or writes an assembly shares."""
+    p.add_argument("--t-end", type=float, default=None, help="end time, s (default: assembly)")
+    p.add_argument("--dt", type=float, default=None, help="communication step, s")
+    p.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
+    p.add_argument("--position", choices=sorted(POSITION_FMUS), default=None,
+                   help="swap the position controller")
+    p.add_argument("--attitude", choices=sorted(ATTITUDE_FMUS), default=None,
+                   help="swap the attitude controller")
+    p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help=set_help)
+    p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="quadfmu",
@@ -140,16 +153,7 @@ def make_parser() -> argparse.ArgumentParser:
 
     s = sub.add_parser("simulate", help="run an assembly; write result.csv, metrics.json, report")
     s.add_argument("--assembly", default=str(DEFAULT_ASSEMBLY), help="assembly TOML (or .ssp)")
-    s.add_argument("--t-end", type=float, default=None, help="end time, s (default: assembly)")
-    s.add_argument("--dt", type=float, default=None, help="communication step, s")
-    s.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
-    s.add_argument("--position", choices=sorted(POSITION_FMUS), default=None,
-                   help="swap the position controller")
-    s.add_argument("--attitude", choices=sorted(ATTITUDE_FMUS), default=None,
-                   help="swap the attitude controller")
-    s.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
-                   help="override a parameter (repeatable)")
-    s.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
+    add_run_arguments(s, set_help="override a parameter (repeatable)")
     s.add_argument("--out", default=None, help="output folder (default: new folder in results/)")
     s.set_defaults(func=cmd_simulate)
 

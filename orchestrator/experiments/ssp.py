@@ -9,7 +9,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import ATTITUDE_FMUS, PAPER_ASSEMBLY, POSITION_FMUS
+from .common import PAPER_ASSEMBLY
 
 
 def cmd_export_ssp(args) -> int:
@@ -47,14 +47,7 @@ def register(subparsers) -> None:
     p.add_argument("--assembly", default=str(PAPER_ASSEMBLY),
                    help="assembly TOML or SSP (default: assemblies/paper.toml)")
     p.add_argument("--out", required=True, help="the .ssp file to write")
-    p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
-    p.add_argument("--position", choices=sorted(POSITION_FMUS), default=None,
-                   help="swap the position controller")
-    p.add_argument("--attitude", choices=sorted(ATTITUDE_FMUS), default=None,
-                   help="swap the attitude controller")
-    p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
-                   help="bind a parameter (repeatable)")
-    p.add_argument("--t-end", type=float, default=None, help="stop time, s")
-    p.add_argument("--dt", type=float, default=None, help="base communication step, s")
-    p.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
+    from ..cli import add_run_arguments  # the CLI is loaded: it is registering this verb
+
+    add_run_arguments(p, set_help="bind a parameter (repeatable)")
     p.set_defaults(func=cmd_export_ssp)
