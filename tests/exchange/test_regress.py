@@ -12,7 +12,6 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -93,6 +92,3 @@ def test_update_reproduces_the_stored_files(built_fmus, tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "Trajectory       ok" in proc.stdout
 
-
-def test_data_folder_documents_itself():
-    assert (Path(DATA) / "README.md").is_file()

@@ -111,8 +111,17 @@ def test_bad_g_is_refused(G, match):
         MFISMCParams(G=G)
 
 
-def test_well_conditioned_g_is_accepted():
-    MFISMCParams(G=(1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.1e-6))  # condition number ~9e5
+def test_g_just_inside_the_bound_is_kept_and_inverted():
+    """Condition number 1/1.1e-6 ~ 9.1e5 <= 1e6: accepted as given, and G^-1 is exact."""
+    from controller_fmu.laws.mfismc import COND_MAX, g_inverse
+
+    G = (1.0, 0, 0, 0, 1.0, 0, 0, 0, 1.1e-6)
+    assert np.linalg.cond(np.reshape(G, (3, 3))) <= COND_MAX
+    assert MFISMCParams(G=G).G == G
+    assert_allclose(np.reshape(g_inverse(G), (3, 3)) @ np.reshape(G, (3, 3)), np.eye(3),
+                    rtol=0, atol=1e-12)
+    with pytest.raises(ValueError, match="condition number"):  # the same G a little worse
+        MFISMCParams(G=(1.0, 0, 0, 0, 1.0, 0, 0, 0, 0.9e-6))
 
 
 @pytest.mark.parametrize(

@@ -105,8 +105,9 @@ def test_law_timing():
     law = TrajectoryLaw(p)
     assert law.initial_outputs(0.25) == evaluate(0.25, p)
     assert law.step(0.25, 0.01, ()) == evaluate(0.26, p)
-    assert law.get_state() == {}
+    assert law.get_state() == {}  # the trajectory is a function of time: no state to save
     law.set_state({})
+    assert law.step(0.5, 0.01, ()) == evaluate(0.51, p)  # a restore changes nothing
 
 
 @pytest.mark.parametrize(
