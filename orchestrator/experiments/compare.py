@@ -219,11 +219,19 @@ def steady_state_error(t, e, window: float) -> float:
     return float(np.mean(np.abs(e[sel]))) if sel.any() else math.nan
 
 
+def _max_abs_last(t, e, window: float) -> float:
+    """Largest |e| over the last ``window`` seconds."""
+    sel = (t >= t[-1] - window) & np.isfinite(e)
+    return float(np.max(np.abs(e[sel]))) if sel.any() else math.nan
+
+
 def attitude_summary(t, errors: Mapping, frac=0.02, floor=SETTLE_FLOOR, window=20.0,
                      late=2.0) -> dict:
     """Per angle: settling time, steady-state error, overshoot, max |e| (after ``late`` s).
 
     ``errors`` maps ``phi theta psi`` to error arrays in rad; results are in s, deg and %.
+    ``steady_state_deg`` is the mean |e| and ``max_abs_last_deg`` the largest |e| over the
+    last ``window`` s (the amplitude of an error that never settles).
     """
     t = np.asarray(t, float)
     out = {}
@@ -236,6 +244,7 @@ def attitude_summary(t, errors: Mapping, frac=0.02, floor=SETTLE_FLOOR, window=2
             "settling_s": settling_time(t, e, frac, floor),
             "band_deg": math.degrees(max(frac * abs(float(e[0])), floor)),
             "steady_state_deg": math.degrees(steady_state_error(t, e, window)),
+            "max_abs_last_deg": math.degrees(_max_abs_last(t, e, window)),
             "overshoot_deg": math.degrees(ov),
             "overshoot_pct": ovp,
             "max_abs_deg": math.degrees(float(np.nanmax(np.abs(e)))),
@@ -690,10 +699,11 @@ def _attitude_rows(results, group) -> list[dict]:
 
 
 ATT_COLUMNS = ("attitude controller", "angle", "e0_deg", "band_deg", "settling_s",
-               "steady_state_deg", "overshoot_deg", "overshoot_pct", "max_abs_after_2s_deg",
-               "failed")
+               "steady_state_deg", "max_abs_last_deg", "overshoot_deg", "overshoot_pct",
+               "max_abs_after_2s_deg", "failed")
 ATT_HEADERS = {"e0_deg": "e(0) [°]", "band_deg": "band [°]", "settling_s": "settling [s]",
-               "steady_state_deg": "steady-state |e| [°]", "overshoot_deg": "overshoot [°]",
+               "steady_state_deg": "steady-state |e| [°]",
+               "max_abs_last_deg": "steady-state max |e| [°]", "overshoot_deg": "overshoot [°]",
                "overshoot_pct": "overshoot [% of e(0)]",
                "max_abs_after_2s_deg": "max |e| after 2 s [°]"}
 NOISE_COLUMNS = ("attitude controller", "angle", "max_abs_deg", "max_abs_after_2s_deg",
@@ -846,7 +856,7 @@ def compare(options: CompareOptions) -> dict:
                 notes=[f"Errors against the raw set-points (SPEC §7). Settling: time after "
                        f"which |e| stays within max({options.settle_frac:g}·|e(0)|, "
                        f"{math.degrees(options.settle_floor):.3g}°); n/a = never within the "
-                       f"band until the end. Steady state: mean |e| over the last "
+                       f"band until the end. Steady state: mean |e| and max |e| over the last "
                        f"{options.ss_window:g} s. Overshoot: largest excursion past zero "
                        "opposite to e(0). The paper: MFISMC null steady-state error in "
                        "about 1 s, PID about 21 s and a remaining ψ error."],

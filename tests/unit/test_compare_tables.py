@@ -143,6 +143,17 @@ def test_attitude_summary_units():
                     rtol=1e-3)
 
 
+def test_attitude_summary_amplitude_of_an_error_that_never_settles():
+    t = np.linspace(0.0, 100.0, 100001)
+    e = {"phi": 0.01 * np.sin(2 * np.pi * t / 7.0), "theta": np.where(t < 80.0, 1.0, 0.002),
+         "psi": np.zeros_like(t)}
+    s = attitude_summary(t, e, window=20.0)
+    assert_allclose(s["phi"]["max_abs_last_deg"], math.degrees(0.01), rtol=1e-6)
+    assert_allclose(s["phi"]["steady_state_deg"], math.degrees(0.01) * 2 / np.pi, rtol=2e-2)
+    assert_allclose(s["theta"]["max_abs_last_deg"], math.degrees(0.002), rtol=1e-12)
+    assert s["psi"]["max_abs_last_deg"] == 0.0
+
+
 # --------------------------------------------------------------------------- the study plan
 
 
