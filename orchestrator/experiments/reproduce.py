@@ -8,6 +8,12 @@ result. By default it re-flies the committed identified and tuned parameters and
 shows how a fresh identification compares; ``--full`` re-learns everything
 (baseline tuning and SARSA too). It writes only under ``--out``: tracked files
 never change.
+
+Reduced runs (for a quick end-to-end check; the figures then are not the README's):
+``--t-end S`` sets the flight length of every step (``simulate --t-end``, ``identify
+--t1``, ``compare --t-end``, ``tune --t1`` and, with ``--full``, ``tune-baselines
+--t-end``), ``--seeds N`` the RBF seeds per ASMC preset of both comparisons, and
+``--refly N`` the noise-on re-flights of ``tune``. The report's command line names them.
 """
 
 from __future__ import annotations
@@ -32,31 +38,45 @@ class Step:
     report: str  # the Markdown file the step writes in its folder
 
 
-def steps(out: Path, full: bool, seeds: int) -> list[Step]:
+def steps(out: Path, full: bool, seeds: int, t_end: float | None = None,
+          refly: int | None = None) -> list[Step]:
+    """The sub-commands of the study, in order (the build excepted).
+
+    ``t_end`` (None: each verb's default) is passed as every step's flight length;
+    ``refly`` (None: tune's default) as tune's number of noise-on re-flights.
+    """
     fmus = str(out / "fmus")
     common = ("--fmu-dir", fmus)
+
+    def length(flag: str) -> tuple:
+        return () if t_end is None else (flag, f"{t_end:g}")
+
+    refly_arg = () if refly is None else ("--refly", str(refly))
     s = [
         Step("paper", "The paper's scenario (Fig. 2 assembly, 100 s circle)",
-             ("simulate", *common), "report.md"),
+             ("simulate", *length("--t-end"), *common), "report.md"),
         Step("identify", "Algorithm 1: identification of F1 and G (Fig. 4)",
-             ("identify", *common), "identify.md"),
+             ("identify", *length("--t1"), *common), "identify.md"),
     ]
     if full:
         s.append(Step("tune-baselines", "Tuning of the position baselines (spiral flight)",
-                      ("tune-baselines", *common), "tuning.md"))
+                      ("tune-baselines", *length("--t-end"), *common), "tuning.md"))
     s += [
         Step("compare", "Table 2, Figs. 3, 5, 6 (nominal) and Fig. 7 (measurement noise, "
              "variance 2.5e-5 rad²): all controllers",
-             ("compare", "--noise", "--seeds", str(seeds), *common), "report.md"),
+             ("compare", "--noise", "--seeds", str(seeds), *length("--t-end"), *common),
+             "report.md"),
         Step("compare-mass20", "Mass under-estimate: every controller believes m = 1.2 kg",
-             ("compare", "--scenario", "mass-20", "--seeds", str(seeds), *common), "report.md"),
+             ("compare", "--scenario", "mass-20", "--seeds", str(seeds), *length("--t-end"),
+              *common), "report.md"),
     ]
     if full:
         s.append(Step("tune", "SARSA tuning of the MFISMC gains (Fig. 8)",
-                      ("tune", *common), "tune.md"))
+                      ("tune", *length("--t1"), *refly_arg, *common), "tune.md"))
     else:
         s.append(Step("tune", "SARSA: the committed tuned gains re-flown (Fig. 8)",
-                      ("tune", "--refly-only", *common), "tune.md"))
+                      ("tune", "--refly-only", *length("--t1"), *refly_arg, *common),
+                      "tune.md"))
     return s
 
 
@@ -79,8 +99,39 @@ def _relink(text: str, folder: str) -> str:
     return re.sub(r"\]\((?!https?:|/)([^)]+)\)", lambda m: f"]({folder}/{m.group(1)})", text)
 
 
-def reproduce(out: Path, full: bool = False, seeds: int = 3) -> int:
-    """Run the study into ``out``; returns the number of failed steps."""
+def command_line(out: Path, full: bool = False, seeds: int = 3, t_end: float | None = None,
+                 refly: int | None = None) -> str:
+    """The ``quadfmu reproduce`` command of these options (for the report)."""
+    parts = ["quadfmu reproduce", f"--out {out}"]
+    if full:
+        parts.append("--full")
+    if seeds != 3:
+        parts.append(f"--seeds {seeds}")
+    if t_end is not None:
+        parts.append(f"--t-end {t_end:g}")
+    if refly is not None:
+        parts.append(f"--refly {refly}")
+    return " ".join(parts)
+
+
+def _reduced_note(seeds: int, t_end: float | None, refly: int | None) -> list[str]:
+    """The report's warning that a reduced run's figures are not the README's."""
+    if seeds == 3 and t_end is None and refly is None:
+        return []
+    what = [f"flights of {t_end:g} s" if t_end is not None else "each verb's flight length",
+            f"{seeds} RBF seed(s) per ASMC preset"]
+    if refly is not None:
+        what.append(f"{refly} noise-on re-flight(s) in tune")
+    return [f"**Reduced run** ({', '.join(what)}): its figures are not the README's.", ""]
+
+
+def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None = None,
+              refly: int | None = None) -> int:
+    """Run the study into ``out``; returns the number of failed steps.
+
+    ``t_end`` and ``refly`` reduce the run (see :func:`steps`); None keeps each verb's
+    default, the study the README describes.
+    """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
@@ -90,7 +141,7 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3) -> int:
         log(f"reproduce: build failed, see {out / 'build.log'}")
         return 1
     done = [("build", "Build of the FMUs", code, wall, None)]
-    for st in steps(out, full, seeds):
+    for st in steps(out, full, seeds, t_end=t_end, refly=refly):
         folder = out / st.name
         log(f"reproduce: {st.name}: quadfmu {' '.join(st.argv)}")
         code, wall = _run((*st.argv, "--out", str(folder)), REPO, out / f"{st.name}.log")
@@ -101,9 +152,10 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3) -> int:
     lines = [
         "# quadfmu: reproduction of An, Zhou & Wang (2024)",
         "",
-        f"Command: `quadfmu reproduce --out {out}{' --full' if full else ''}`; "
+        f"Command: `{command_line(out, full, seeds, t_end, refly)}`; "
         f"total wall time {total / 60:.1f} min.",
         "",
+        *_reduced_note(seeds, t_end, refly),
         "By default the committed identified F1, G and tuned gains are re-flown and a "
         "fresh identification is shown beside them; `--full` re-learns everything.",
         "",
@@ -129,10 +181,16 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3) -> int:
 
 
 def _cmd(args) -> int:
-    from ..cli import new_out_dir
+    from ..cli import _err, new_out_dir
 
+    if args.t_end is not None and not args.t_end > 0:
+        return _err(f"--t-end {args.t_end:g}: must be > 0 s")
+    if args.seeds < 1 or (args.refly is not None and args.refly < 1):
+        return _err("--seeds and --refly must be >= 1")
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "reproduce")
-    return 1 if reproduce(out, full=args.full, seeds=args.seeds) else 0
+    failed = reproduce(out, full=args.full, seeds=args.seeds, t_end=args.t_end,
+                       refly=args.refly)
+    return 1 if failed else 0
 
 
 def register(subparsers) -> None:
@@ -144,5 +202,13 @@ def register(subparsers) -> None:
     p.add_argument("--out", default=None, help="output folder (default: new folder in results/)")
     p.add_argument("--full", action="store_true",
                    help="re-learn everything (baseline tuning, SARSA) instead of re-flying")
-    p.add_argument("--seeds", type=int, default=3, help="RBF seeds per ASMC preset")
+    p.add_argument("--seeds", type=int, default=3,
+                   help="RBF seeds per ASMC preset in both comparisons (default 3)")
+    p.add_argument("--t-end", type=float, default=None, metavar="S",
+                   help="reduced run: every step's flight length, s (simulate --t-end, "
+                        "identify --t1, compare --t-end, tune --t1, with --full also "
+                        "tune-baselines --t-end; default: each verb's own, the README's study)")
+    p.add_argument("--refly", type=int, default=None, metavar="N",
+                   help="reduced run: tune's noise-on re-flights of each gain set "
+                        "(default: tune's, 5)")
     p.set_defaults(func=_cmd)
