@@ -27,7 +27,12 @@ def built_fmus(tmp_path_factory) -> dict:
 
 
 def drive(fmu: Path, job: dict, tmp: Path, timeout: float = 300) -> dict:
-    """Run one FMU alone in a subprocess that never imports quadfmu (tests/fmu/fmu_driver.py)."""
+    """Run one FMU alone in a subprocess that never imports quadfmu (tests/fmu/fmu_driver.py).
+
+    Returns the driver's record (see its docstring) with ``failure`` (dict or None),
+    ``calls`` (``(call, status, time)`` tuples), ``counts`` and ``messages`` (``(status,
+    category, message, call, time)`` tuples, the FMU's own log) decoded, and ``stdout``.
+    """
     job = dict(job, fmu=str(fmu))
     jp, op = tmp / "job.json", tmp / "out.npz"
     jp.write_text(json.dumps(job))
@@ -40,6 +45,10 @@ def drive(fmu: Path, job: dict, tmp: Path, timeout: float = 300) -> dict:
         res = {k: z[k] for k in z.files}
     res["stdout"] = proc.stdout
     res["foreign"] = json.loads(str(res["foreign"]))
+    res["failure"] = json.loads(str(res["failure"]))
+    res["calls"] = [tuple(c) for c in json.loads(str(res["calls"]))]
+    res["counts"] = json.loads(str(res["counts"]))
+    res["messages"] = [tuple(m) for m in json.loads(str(res["messages"]))]
     res["outputs"] = [str(x) for x in res["outputs"]]
     return res
 

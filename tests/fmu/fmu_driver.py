@@ -1,9 +1,9 @@
 """Drive ONE FMU alone through fmpy, as a user of another tool would.
 
-Run as a subprocess: it never imports any quadfmu package (SPEC §10: a process
-that imported the package would make the FMU use that copy instead of its
-bundled one), and it checks at the end that every bundled package the FMU
-imported came from the FMU's own ``resources`` folder.
+Run as a subprocess: it never imports any quadfmu package (a process that imported
+the package would make the FMU use that copy instead of its bundled one), and it
+checks at the end that every bundled package the FMU imported came from the FMU's
+own ``resources`` folder.
 
 Usage::
 
@@ -18,10 +18,27 @@ Usage::
      "save_at": 5, "restore": true}     # optional: save the FMU state before step 5,
                                         # run to the end, restore, rerun 5..end
 
-``result.npz`` holds ``y`` (rows: outputs at t0 then after every step),
-``y_replay`` (after restore), ``status`` (0 ok), ``log`` (the driver's
-messages; the FMU's own log goes to stdout) and ``foreign`` (bundled packages
-that were NOT loaded from the FMU's resources, as JSON: must be ``{}``).
+``result.npz`` holds
+
+* ``y`` (rows: outputs at t0 then after every step), ``y_replay`` (after restore);
+* ``status``: 0 when every call returned OK or Warning, 1 otherwise;
+* ``failure`` (JSON): the call that stopped the run, ``{"call": "fmi2DoStep",
+  "status": "Discard", "time": 0.0, "step": 0}`` (``step`` is None outside the step
+  loop), or ``null``. A failure that is not an FMI status (the driver's own error)
+  has ``"status": "exception"`` and the Python error in ``"error"``;
+* ``calls`` (JSON): ``[call, status, time]`` of every FMI call that returns a status,
+  in order, except the ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal`` of the step
+  loop that returned OK (those are only counted, in ``counts``): the whole life cycle
+  (set-up, parameters, initialisation, the t0 outputs, terminate) and every call that
+  did not return OK;
+* ``counts`` (JSON): how often each FMI function was called;
+* ``messages`` (JSON): the FMU's own log, ``[status, category, message, call, time]``
+  with the FMI call during which it arrived;
+* ``log`` (the driver's messages) and ``foreign`` (bundled packages that were NOT
+  loaded from the FMU's resources, as JSON: must be ``{}``).
+
+After a failure the instance is released as FMI 2.0 allows: terminate and free after
+Discard (or Warning), free only after Error, no call at all after Fatal.
 """
 
 from __future__ import annotations
@@ -31,13 +48,129 @@ import json
 import os
 import shutil
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy import calloc, extract, free, read_model_description
+from fmpy.fmi1 import FMICallException
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
+from fmpy.logging import addLoggerProxy
 
 BUNDLED = ("fmu_base", "plant_fmu", "controller_fmu")
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+STEP_CALLS = ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")
+ERROR, FATAL = 3, 4
+
+
+def status_name(code: int) -> str:
+    return STATUS[code] if 0 <= code < len(STATUS) else f"status {code}"
+
+
+class FMU2RecordingSlave(FMU2Slave):
+    """fmpy's FMU2Slave that records every FMI call's status and the FMU's log.
+
+    fmpy's ``_call`` raises ``fmpy.fmi1.FMICallException`` (``.function``,
+    ``.status``) for a status above Warning and returns the status otherwise; both
+    paths are recorded here with the driver's current time and step. (The class name
+    must start with ``FMU2``: fmpy picks the prefix of the functions it loads from it.)
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.calls: list[list] = []
+        self.counts: Counter = Counter()
+        self.messages: list[list] = []
+        self.current = "fmi2Instantiate"
+        self.time: float | None = None
+        self.step: int | None = None
+        self.worst = 0
+
+    def _call(self, fname, *args):
+        self.current = fname
+        self.counts[fname] += 1
+        returns_status = self._functions[fname].restype == ctypes.c_int
+        try:
+            res = super()._call(fname, *args)
+        except FMICallException as e:
+            self._record(fname, e.status)
+            raise
+        if returns_status:
+            self._record(fname, res)
+        return res
+
+    def _record(self, fname: str, status: int) -> None:
+        self.worst = max(self.worst, status)
+        if status != 0 or self.step is None or fname not in STEP_CALLS:
+            self.calls.append([fname, status_name(status), self.time])
+
+    def on_log(self, _env, _instance, status, category, message) -> None:
+        try:
+            self.messages.append([
+                status_name(int(status)),
+                category.decode("utf-8", "replace") if category else "",
+                message.decode("utf-8", "replace") if message else "",
+                self.current,
+                self.time,
+            ])
+        except Exception:  # never let an exception cross the C boundary
+            pass
+
+
+def run_job(fmu: FMU2RecordingSlave, job: dict, vars_: dict, in_vr: list, out_vr: list,
+            y: list, y_replay: list, log: list) -> dict | None:
+    """Set up, initialise and step the instance; return the failure (or None).
+
+    ``y`` and ``y_replay`` receive the output rows reached, also on a failure.
+    """
+    inputs = np.asarray(job.get("inputs", []), dtype=float)
+    n_steps = int(job.get("n_steps", len(inputs)))
+    t0, h = float(job.get("t0", 0.0)), float(job["h"])
+    try:
+        fmu.setupExperiment(startTime=t0)
+        for name, value in job.get("params", {}).items():
+            v = vars_[name]
+            if v.type == "Integer":
+                fmu.setInteger([v.valueReference], [int(value)])
+            else:
+                fmu.setReal([v.valueReference], [float(value)])
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        y.append(fmu.getReal(out_vr))
+        state = None
+        save_at = job.get("save_at")
+        for k in range(n_steps):
+            fmu.time, fmu.step = t0 + k * h, k
+            if save_at is not None and k == save_at:
+                state = fmu.getFMUstate()
+            if in_vr:
+                fmu.setReal(in_vr, list(inputs[k]))
+            fmu.doStep(fmu.time, h)
+            y.append(fmu.getReal(out_vr))
+        if state is not None and job.get("restore"):
+            fmu.setFMUstate(state)
+            for k in range(save_at, n_steps):
+                fmu.time, fmu.step = t0 + k * h, k
+                if in_vr:
+                    fmu.setReal(in_vr, list(inputs[k]))
+                fmu.doStep(fmu.time, h)
+                y_replay.append(fmu.getReal(out_vr))
+            fmu.freeFMUstate(state)
+    except FMICallException as e:
+        log.append(f"driver: {e}")
+        return {"call": e.function, "status": status_name(e.status), "time": fmu.time,
+                "step": fmu.step}
+    except Exception as e:  # the driver's own failure: report it, still free the instance
+        log.append(f"driver: {type(e).__name__}: {e}")
+        return {"call": fmu.current, "status": "exception", "time": fmu.time,
+                "step": fmu.step, "error": f"{type(e).__name__}: {e}"}
+    return None
 
 
 def main(job_path: str, out_path: str) -> int:
@@ -48,66 +181,55 @@ def main(job_path: str, out_path: str) -> int:
     outputs = job.get("outputs") or [v.name for v in md.modelVariables if v.causality == "output"]
     out_vr = [vars_[n].valueReference for n in outputs]
     in_vr = [vars_[n].valueReference for n in job.get("input_names", [])]
-    inputs = np.asarray(job.get("inputs", []), dtype=float)
-    n_steps = int(job.get("n_steps", len(inputs)))
-    t0, h = float(job.get("t0", 0.0)), float(job["h"])
-    log = []  # the FMU's messages go to stdout through fmpy's default logger
+    t0 = float(job.get("t0", 0.0))
+    log: list = []
 
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName="driver")
-    status = 0
-    y = []
-    y_replay = []
+    fmu = FMU2RecordingSlave(guid=md.guid, unzipDirectory=unzip,
+                         modelIdentifier=md.coSimulation.modelIdentifier,
+                         instanceName="driver")
+    callbacks = fmi2CallbackFunctions()
+    logger = fmi2CallbackLoggerTYPE(fmu.on_log)
+    callbacks.logger = logger
+    callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+    callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+    addLoggerProxy(ctypes.byref(callbacks))
+
+    y: list = []
+    y_replay: list = []
+    fmu.time = t0
     try:
-        fmu.instantiate(loggingOn=True)
-        try:
-            fmu.setupExperiment(startTime=t0)
-            for name, value in job.get("params", {}).items():
-                v = vars_[name]
-                if v.type == "Integer":
-                    fmu.setInteger([v.valueReference], [int(value)])
-                else:
-                    fmu.setReal([v.valueReference], [float(value)])
-            fmu.enterInitializationMode()
-            fmu.exitInitializationMode()
-            y.append(fmu.getReal(out_vr))
-            state = None
-            save_at = job.get("save_at")
-            for k in range(n_steps):
-                if save_at is not None and k == save_at:
-                    state = fmu.getFMUstate()
-                if in_vr:
-                    fmu.setReal(in_vr, list(inputs[k]))
-                fmu.doStep(t0 + k * h, h)
-                y.append(fmu.getReal(out_vr))
-            if state is not None and job.get("restore"):
-                fmu.setFMUstate(state)
-                for k in range(save_at, n_steps):
-                    if in_vr:
-                        fmu.setReal(in_vr, list(inputs[k]))
-                    fmu.doStep(t0 + k * h, h)
-                    y_replay.append(fmu.getReal(out_vr))
-                fmu.freeFMUstate(state)
-        except Exception as e:  # an FMI error: report it, still free the instance
-            status = 1
-            log.append(f"driver: {e}")
-        finally:
+        fmu.instantiate(callbacks=callbacks, loggingOn=True)
+    except Exception as e:  # fmi2Instantiate returned NULL: nothing to release
+        failure = {"call": "fmi2Instantiate", "status": "NULL", "time": t0, "step": None,
+                   "error": f"{type(e).__name__}: {e}"}
+        instantiated = False
+    else:
+        instantiated = True
+        failure = run_job(fmu, job, vars_, in_vr, out_vr, y, y_replay, log)
+    # release as FMI 2.0 allows after the worst status seen
+    fmu.time, fmu.step = None, None
+    if instantiated and fmu.worst < FATAL:
+        if fmu.worst < ERROR:
             try:
                 fmu.terminate()
-            except Exception:
-                pass
-            fmu.freeInstance()
-    finally:
-        pass
+            except FMICallException as e:
+                log.append(f"driver: {e}")
+        fmu.freeInstance()
+    elif instantiated:
+        log.append("driver: fmi2Fatal: the instance is left alone")
     # every bundled package must come from this FMU's resources
     res = (Path(unzip) / "resources").resolve()
     origins = {p: getattr(sys.modules.get(p), "__file__", None) for p in BUNDLED}
     foreign = {p: f for p, f in origins.items() if f and res not in Path(f).resolve().parents}
+    ok = failure is None and fmu.worst <= 1
     np.savez(out_path, y=np.asarray(y, dtype=float), y_replay=np.asarray(y_replay, dtype=float),
-             status=status, log=np.asarray(log, dtype=object), outputs=np.asarray(outputs),
+             status=0 if ok else 1, failure=json.dumps(failure), calls=json.dumps(fmu.calls),
+             counts=json.dumps(dict(fmu.counts)), messages=json.dumps(fmu.messages),
+             log=np.asarray(log, dtype=object), outputs=np.asarray(outputs),
              foreign=json.dumps(foreign))
-    release_pythonfmu(Path(unzip) / "binaries")
-    shutil.rmtree(unzip, ignore_errors=True)
+    if not instantiated or fmu.worst < FATAL:
+        release_pythonfmu(Path(unzip) / "binaries")
+        shutil.rmtree(unzip, ignore_errors=True)
     return 0
 
 

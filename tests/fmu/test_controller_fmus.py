@@ -4,6 +4,7 @@ with the pure law on the same inputs; state save/restore; bad parameters reporte
 from __future__ import annotations
 
 import importlib
+import re
 
 import numpy as np
 import pytest
@@ -11,6 +12,7 @@ from numpy.testing import assert_allclose
 
 from orchestrator.build import FMUS
 from tests.conftest import drive
+from tests.fmu.test_plant_fmu import assert_clean, assert_fails_in_do_step
 
 SPECS = {s.name: s for s in FMUS}
 POSITION = ["PositionASMC", "PositionPID", "PositionBS", "PositionSMC"]
@@ -79,7 +81,10 @@ def test_controller_fmu_equals_law(built_fmus, tmp_path, name, case):
     job = {"params": params, "inputs": u.tolist(), "input_names": ins, "h": H,
            "save_at": 700, "restore": True}
     res = drive(built_fmus[name], job, tmp_path)
-    assert int(res["status"]) == 0, res["stdout"]
+    assert_clean(res)  # getFMUstate and setFMUstate included
+    assert [c[0] for c in res["calls"] if "FMUstate" in c[0]] == ["fmi2GetFMUstate",
+                                                                 "fmi2SetFMUstate",
+                                                                 "fmi2FreeFMUstate"]
     assert res["foreign"] == {}
     assert res["outputs"] == outs
     assert_allclose(res["y"], ref, rtol=1e-12, atol=1e-12)
@@ -98,11 +103,79 @@ def test_ports_of_each_role_agree():
             assert outs[:3] == ref_out[:3], n
 
 
+def run_controller(built_fmus, tmp_path, name, params, inputs):
+    job = {"params": params, "inputs": np.asarray(inputs).tolist(),
+           "input_names": [v.name for v in slave_class(name).INPUTS], "h": H}
+    return drive(built_fmus[name], job, tmp_path)
+
+
+def controller_inputs(name, n):
+    return position_inputs(n) if name in POSITION else attitude_inputs(n)
+
+
 def test_ill_conditioned_G_is_refused_with_a_message(built_fmus, tmp_path):
+    """exitInitializationMode returns OK and logs the reason at once; the first doStep
+    returns Discard with the same reason."""
     params = {"G[1,1]": 1.0, "G[2,2]": 1.0, "G[3,3]": 1e-7}
-    u = attitude_inputs(3)
-    job = {"params": params, "inputs": u.tolist(),
-           "input_names": [v.name for v in slave_class("AttitudeMFISMC").INPUTS], "h": H}
-    res = drive(built_fmus["AttitudeMFISMC"], job, tmp_path)
-    assert int(res["status"]) == 1
-    assert "condition number" in res["stdout"], res["stdout"]
+    res = run_controller(built_fmus, tmp_path, "AttitudeMFISMC", params, attitude_inputs(3))
+    assert [c[:2] for c in res["calls"]] == [
+        ("fmi2SetupExperiment", "OK"), ("fmi2SetReal", "OK"), ("fmi2SetReal", "OK"),
+        ("fmi2SetReal", "OK"), ("fmi2EnterInitializationMode", "OK"),
+        ("fmi2ExitInitializationMode", "OK"), ("fmi2GetReal", "OK"),
+        ("fmi2DoStep", "Discard"), ("fmi2Terminate", "OK"),
+    ]
+    at_exit, at_step = assert_fails_in_do_step(
+        res, 0, H, "AttitudeMFISMC (driver): initialisation failed: ValueError: parameter G=",
+        logged_in=("fmi2ExitInitializationMode", "fmi2DoStep"))
+    assert at_exit == at_step
+    # the G it names is the shipped one with the three diagonal entries set
+    g = re.search(r"parameter G=\(([^)]*)\) is invalid", at_exit)
+    G = np.array([float(x) for x in g.group(1).split(",")]).reshape(3, 3)
+    assert G[0, 0] == 1.0 and G[1, 1] == 1.0 and G[2, 2] == 1e-7
+    cond = np.linalg.cond(G, 2)
+    assert cond > 1e6
+    assert f"its condition number {cond:.3g} exceeds 1e+06" in at_exit, at_exit
+
+
+BAD_PARAMETER = {
+    "PositionASMC": ("m_nom", -1.0, "it must be finite and > 0"),
+    "PositionPID": ("m_nom", 0.0, "it must be finite and > 0"),
+    "PositionBS": ("c1_z", -2.0, "it must be finite and > 0"),
+    "PositionSMC": ("tilt_max", 2.0, "it must be < pi/2 rad"),
+    "AttitudeMFISMC": ("k2_phi", -1.0, "it must be finite and > 0"),
+    "AttitudePID": ("kp3_phi", -6.0, "it must be finite and > 0"),
+}
+
+
+@pytest.mark.parametrize("name", list(BAD_PARAMETER))
+def test_bad_parameter_fails_the_first_do_step(built_fmus, tmp_path, name):
+    var, value, rule = BAD_PARAMETER[name]
+    res = run_controller(built_fmus, tmp_path, name, {var: value},
+                         controller_inputs(name, 3))
+    assert ("fmi2ExitInitializationMode", "OK", 0.0) in res["calls"]
+    at_exit, at_step = assert_fails_in_do_step(
+        res, 0, H, f"{name} (driver): initialisation failed: ValueError: "
+        f"parameter {var}={value!r} is invalid: {rule}",
+        logged_in=("fmi2ExitInitializationMode", "fmi2DoStep"))
+    assert at_exit == at_step
+
+
+def test_derivative_filter_too_fast_for_the_step_fails_in_do_step(built_fmus, tmp_path):
+    """deriv_N is checked against the step size, which only doStep knows: initialisation
+    logs nothing, the first doStep returns Discard with the reason."""
+    res = run_controller(built_fmus, tmp_path, "AttitudePID", {"deriv_N": 2.0 / H},
+                         attitude_inputs(3))
+    (msg,) = assert_fails_in_do_step(
+        res, 0, H, "AttitudePID (driver): t=0: ValueError: parameter deriv_N=2000.0 is "
+        f"invalid for step h={H!r}: the explicit-Euler derivative filter needs h*deriv_N < 2")
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_nan_input_fails_the_step_naming_the_input(built_fmus, tmp_path, name):
+    u = controller_inputs(name, 4)
+    ins = [v.name for v in slave_class(name).INPUTS]
+    bad = ins[-2]  # a measured state: x/vx ... for a position, q for an attitude controller
+    u[2, -2] = np.nan
+    res = run_controller(built_fmus, tmp_path, name, {}, u)
+    (msg,) = assert_fails_in_do_step(res, 2, H, f"input {bad} is not finite")
+    assert msg.startswith(f"{name} (driver): t={2 * H:.6g}: input {bad} is not finite"), msg

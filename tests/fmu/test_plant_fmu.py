@@ -7,11 +7,14 @@ runs its bundled code).
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 from scipy.spatial.transform import Rotation
 
+from fmu_base.slave import StepError
 from plant_fmu.dynamics import PlantParams, QuadrotorPlantLaw
 from plant_fmu.trajectory import TrajectoryLaw, TrajectoryParams
 from tests.conftest import drive
@@ -34,10 +37,43 @@ def col(res, name):
     return res["y"][:, res["outputs"].index(name)]
 
 
+def assert_clean(res):
+    """Every FMI call returned OK and the FMU logged no warning or error."""
+    assert res["failure"] is None, res["failure"]
+    assert [c for c in res["calls"] if c[1] != "OK"] == [], res["calls"]
+    assert [m for m in res["messages"] if m[0] != "OK"] == [], res["messages"]
+    assert int(res["status"]) == 0
+
+
+def assert_fails_in_do_step(res, step, h, reason, logged_in=("fmi2DoStep",)):
+    """The run stopped at the doStep of ``step`` (t = step*h) with fmi2Discard, every
+    earlier call returned OK, the instance was then terminated (allowed after Discard),
+    and the FMU logged ``reason`` as an error during each call of ``logged_in``.
+
+    Returns the logged error messages.
+    """
+    t = step * h
+    assert int(res["status"]) == 1
+    assert res["failure"] == {"call": "fmi2DoStep", "status": "Discard", "time": t,
+                              "step": step}, res["failure"]
+    assert res["counts"]["fmi2DoStep"] == step + 1  # no call after the failed one ...
+    assert res["calls"][-2:] == [("fmi2DoStep", "Discard", t), ("fmi2Terminate", "OK", None)]
+    assert [c for c in res["calls"][:-2] if c[1] != "OK"] == [], res["calls"]
+    assert res["counts"]["fmi2FreeInstance"] == 1  # ... but terminate and free
+    assert res["y"].shape[0] == step + 1  # outputs at t0 and after each completed step
+    errors = [m for m in res["messages"] if m[0] != "OK"]
+    assert [(m[0], m[3]) for m in errors] == [("Error", c) for c in logged_in], errors
+    assert all(m[4] == (t if m[3] == "fmi2DoStep" else 0.0) for m in errors), errors
+    for m in errors:
+        assert reason in m[2], (reason, m[2])
+    return [m[2] for m in errors]
+
+
 def test_hover_stays_put(built_fmus, tmp_path):
     n = 10_000  # 10 s at 1 ms
     res = run_plant(built_fmus, tmp_path, LEVEL, [[M * G, 0, 0, 0]] * n)
-    assert int(res["status"]) == 0
+    assert_clean(res)
+    assert res["counts"]["fmi2DoStep"] == n
     for a, a0 in (("x", 0.45), ("y", 0.05), ("z", 0.45)):
         assert_allclose(col(res, a), a0, rtol=0, atol=1e-9)
 
@@ -120,22 +156,54 @@ def test_state_save_restore_continues_identically(built_fmus, tmp_path):
 
 
 def test_exploding_state_fails_with_logged_reason(built_fmus, tmp_path):
-    res = run_plant(built_fmus, tmp_path, LEVEL, [[M * G, 0, 0.5, 0]] * 3000)
-    assert int(res["status"]) == 1
-    assert "theta" in res["stdout"], res["stdout"]
-    assert "QuadrotorPlant" in res["stdout"]
+    """A pitch torque held until |theta| reaches 1.4 rad: the doStep of the step that
+    crosses it returns Discard, naming the variable, its value and the time."""
+    u = [M * G, 0, 0.5, 0]
+    n, h = 3000, 1e-3
+    law = QuadrotorPlantLaw(PlantParams(**LEVEL))
+    ref = [law.initial_outputs(0.0)]
+    for k in range(n):  # the same flight in this process: where must it stop?
+        try:
+            ref.append(law.step(k * h, h, u))
+        except StepError:
+            fail_at = k
+            break
+    else:
+        pytest.fail("the law never failed: the test cannot tell")
+    assert 100 < fail_at < n - 100
+    res = run_plant(built_fmus, tmp_path, LEVEL, [u] * n, h=h)
+    (msg,) = assert_fails_in_do_step(res, fail_at, h, "state theta=")
+    assert msg.startswith(f"QuadrotorPlant (driver): t={fail_at * h:.6g}: "), msg
+    assert re.search(r"theta=(1\.4\d+) rad reached \|theta\| >= 1\.4 rad at "
+                     rf"t={(fail_at + 1) * h:.6g} s", msg), msg
+    # the rows before the failure are the law's
+    assert_allclose(res["y"], np.asarray(ref), rtol=1e-12, atol=1e-12)
 
 
 def test_bad_parameter_is_reported_not_crashed(built_fmus, tmp_path):
+    """exitInitializationMode returns OK and logs the reason at once; the first doStep
+    returns Discard with the same reason."""
     res = run_plant(built_fmus, tmp_path, {"m": -1.0}, [[M * G, 0, 0, 0]] * 2)
-    assert int(res["status"]) == 1
-    assert "m=-1.0" in res["stdout"], res["stdout"]
+    assert res["calls"] == [
+        ("fmi2SetupExperiment", "OK", 0.0),
+        ("fmi2SetReal", "OK", 0.0),  # m = -1 is accepted as a value ...
+        ("fmi2EnterInitializationMode", "OK", 0.0),
+        ("fmi2ExitInitializationMode", "OK", 0.0),  # ... refused here, but OK
+        ("fmi2GetReal", "OK", 0.0),
+        ("fmi2DoStep", "Discard", 0.0),  # the first doStep reports it
+        ("fmi2Terminate", "OK", None),
+    ]
+    at_exit, at_step = assert_fails_in_do_step(
+        res, 0, 1e-3, "initialisation failed: ValueError: parameter m=-1.0 is invalid: "
+        "it must be finite and > 0",
+        logged_in=("fmi2ExitInitializationMode", "fmi2DoStep"))
+    assert at_exit == at_step
 
 
 def test_nan_input_is_reported(built_fmus, tmp_path):
     res = run_plant(built_fmus, tmp_path, LEVEL, [[M * G, 0, 0, 0], [np.nan, 0, 0, 0]])
-    assert int(res["status"]) == 1
-    assert "input T is not finite" in res["stdout"], res["stdout"]
+    (msg,) = assert_fails_in_do_step(res, 1, 1e-3, "input T is not finite")
+    assert msg == "QuadrotorPlant (driver): t=0.001: input T is not finite ([nan, 0.0, 0.0, 0.0])"
 
 
 @pytest.mark.parametrize("shape", [0, 1, 2, 3, 4])
@@ -143,7 +211,8 @@ def test_trajectory_fmu_equals_law(built_fmus, tmp_path, shape):
     params = {"shape": shape, "period": 30.0, "radius": 0.7}
     n, h = 300, 0.01
     res = drive(built_fmus["Trajectory"], {"params": params, "h": h, "n_steps": n}, tmp_path)
-    assert int(res["status"]) == 0 and res["foreign"] == {}
+    assert res["foreign"] == {}
+    assert_clean(res)
     law = TrajectoryLaw(TrajectoryParams(**params))
     ref = [law.initial_outputs(0.0)] + [law.step(k * h, h, ()) for k in range(n)]
     assert_allclose(res["y"], np.asarray(ref), rtol=1e-13, atol=1e-13)
