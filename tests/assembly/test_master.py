@@ -7,7 +7,11 @@ so they run in the pytest process):
 * gains ``c1``, ``c2`` ("controllers"): ``y = k*u`` and ``z = v``, interval outputs
   (commands held on [t_k, t_{k+1})), ``y0`` after initialisation;
 * latch ``p`` ("plant"): ``xa``, ``xb`` after the step are the inputs ``a``, ``b`` it
-  was given (values at t_{k+1}); ``a_act`` (interval) is the ``a`` applied.
+  was given (values at t_{k+1}); ``a_act`` (interval) is the ``a`` applied;
+* fault ``f``, ``g``: a pass-through that fails on purpose (Discard, an exception in
+  doStep, a getter or exitInitializationMode, a refused parameter, a NaN output) and
+  refuses a non-finite input, for the master's failure paths. The ``fmi_calls`` spy
+  records every FMI call the master makes on each instance.
 """
 
 from __future__ import annotations
@@ -36,7 +40,14 @@ from orchestrator.assembly import (  # noqa: E402
     load_assembly,
     write_assembly,
 )
-from orchestrator.master import SimulationError, run  # noqa: E402
+from orchestrator.master import (  # noqa: E402
+    RunOptions,
+    SimulationError,
+    prepare,
+    record_dtype,
+    run,
+    simulate,
+)
 from orchestrator.record import read_csv, write_csv  # noqa: E402
 
 NAN = float("nan")
@@ -44,7 +55,7 @@ NAN = float("nan")
 
 @pytest.fixture(scope="session")
 def fmus(tmp_path_factory) -> dict[str, Path]:
-    """The three test FMUs, built once (with the Timing vendor annotation)."""
+    """The test FMUs, built once (with the Timing vendor annotation)."""
     return qf_test_build.build_test_fmus(tmp_path_factory.mktemp("test_fmus"))
 
 
@@ -371,8 +382,114 @@ def test_missing_fmu_file_is_reported(fmus, no_instantiation):
 # ---------------------------------------------------------------------------------------
 
 
+class _SpyLibrary:
+    """Forwards every attribute of an FMU's ctypes library; records each ``fmi2*`` call
+    as ``(function, first argument, status)`` (the first argument is the instance
+    handle, or the instance name for fmi2Instantiate) and can replace the status an
+    FMI function returned (:meth:`FMICalls.fake`)."""
+
+    def __init__(self, dll, log: list, fakes: dict):
+        self._dll, self._log, self._fakes = dll, log, fakes
+
+    def __getattr__(self, name):
+        attr = getattr(self._dll, name)
+        if not name.startswith("fmi2"):
+            return attr
+
+        def call(*args):
+            status = attr(*args)
+            fake = self._fakes.get(name)
+            if fake is not None and fake[1](*args):
+                status = fake[0]
+            self._log.append((name, status))
+            return status
+
+        return call
+
+
+class FMICalls:
+    """The FMI calls the master made on each instance: ``calls[name] = [(function,
+    status), ...]`` from fmi2Instantiate on, in order."""
+
+    def __init__(self):
+        self.calls: dict[str, list] = {}
+        self._fakes: dict[str, dict] = {}
+
+    def fake(self, component: str, function: str, status: int, when) -> None:
+        """Make ``function`` of ``component`` return ``status`` (after the real call) when
+        ``when(*args)`` is true."""
+        self._fakes.setdefault(component, {})[function] = (status, when)
+
+    def after(self, component: str, function: str) -> list[str]:
+        """The functions called on ``component`` after its last call of ``function``."""
+        names = [c[0] for c in self.calls[component]]
+        last = len(names) - 1 - names[::-1].index(function)
+        return names[last + 1:]
+
+
+@pytest.fixture
+def fmi_calls(monkeypatch) -> FMICalls:
+    """Watch every FMI call of the master (a spy on the real libraries: each call and
+    its status reach the real FMU and come back unchanged unless faked).
+
+    The master binds fmi2SetReal/fmi2DoStep/fmi2GetReal for its step loop right after
+    fmi2Instantiate; those bindings are replaced by the spy's too."""
+    spy = FMICalls()
+    original = fmu_module.FMUInstance.instantiate
+
+    def instantiate(self):
+        original(self)
+        log = spy.calls.setdefault(self.name, [("fmi2Instantiate", None)])
+        lib = _SpyLibrary(self._slave.dll, log, spy._fakes.setdefault(self.name, {}))
+        self._slave.dll = lib
+        self.set_real, self.get_real = lib.fmi2SetReal, lib.fmi2GetReal
+        self.do_step_raw = lib.fmi2DoStep
+
+    monkeypatch.setattr(fmu_module.FMUInstance, "instantiate", instantiate)
+    return spy
+
+
+def faulty(fmus: dict[str, Path], n: int = 10, h: float = 0.1,
+           ordering: str = "gauss-seidel") -> Assembly:
+    """s -> f -> g, all instant outputs, stepped in the order g, f, s: each block reads
+    what the one before it had after the previous step (so a NaN that f produces in
+    step k reaches the record at row k+1 and g in step k+1)."""
+    return Assembly(
+        name="faulty",
+        experiment=Experiment(step=h, t_end=n * h, ordering=ordering, order=("g", "f", "s")),
+        components=(
+            Component("s", fmus["source"].name),
+            Component("f", fmus["fault"].name),
+            Component("g", fmus["fault"].name),
+        ),
+        connections=(Connection("s", "f", (("y", "u"),)), Connection("f", "g", (("y", "u"),))),
+        fmu_dir=fmus["source"].parent,
+    )
+
+
+def assert_released(spy: FMICalls, failed: str, call: str, status: int, initialised=True):
+    """After ``failed``'s ``call`` returned ``status``: the failing instance got what FMI
+    2.0 allows after that status (Fatal: nothing, Error: free only, else terminate and
+    free), every other instance was terminated (once initialised) and freed."""
+    assert spy.calls[failed][-1 if status == 4 else -2 if status == 3 else -3] == (call,
+                                                                                  status)
+    expected = {4: [], 3: ["fmi2FreeInstance"]}.get(status,
+                                                    ["fmi2Terminate", "fmi2FreeInstance"])
+    assert spy.after(failed, call) == expected, spy.calls[failed][-4:]
+    for name, calls in spy.calls.items():
+        if name != failed:
+            tail = [c[0] for c in calls[-2:]]
+            if initialised:
+                assert tail == ["fmi2Terminate", "fmi2FreeInstance"], (name, calls[-4:])
+                assert calls[-2][1] == 0, (name, calls[-2])
+            else:
+                assert tail[-1] == "fmi2FreeInstance", (name, calls[-4:])
+                assert "fmi2Terminate" not in [c[0] for c in calls], (name, calls)
+    assert not fmu_module._log_sinks  # every instance let go of its logger
+
+
 @pytest.mark.parametrize(("mode", "status"), [(0, "Discard"), (1, "Fatal")])
-def test_failing_do_step_raises_with_reason_and_partial_result(fmus, mode, status):
+def test_failing_do_step_raises_with_reason_and_partial_result(fmus, fmi_calls, mode, status):
     h = 0.1
     asm = chain(fmus, "gauss-seidel", n=10, h=h)
     with pytest.raises(SimulationError) as info:
@@ -381,9 +498,8 @@ def test_failing_do_step_raises_with_reason_and_partial_result(fmus, mode, statu
     t5 = 5 * h
     assert err.component == "s" and err.call == "fmi2DoStep" and err.time == t5
     message = str(err)
-    assert "component 's'" in message and "fmi2DoStep" in message
-    assert f"returned {status}" in message and f"t = {t5!r} s" in message
-    assert "source refuses to step at t=0.5" in message
+    assert message.startswith(f"component 's': fmi2DoStep returned {status} at t = {t5!r} s: ")
+    assert "source refuses to step at t=0.5" in err.reason
     if mode == 1:
         assert "RuntimeError" in message
     # rows 0..5: row 5 (t_5) holds the values at t_5, its interval columns NaN
@@ -393,26 +509,139 @@ def test_failing_do_step_raises_with_reason_and_partial_result(fmus, mode, statu
     assert_same(result["s.y"], [10 + k for k in range(6)])
     assert_same(result["c1.y"][:5], [2 * (10 + k) for k in range(5)])
     assert math.isnan(result["c1.y"][5])
-    # every instance was freed: no logger sink left, and a new run works
-    assert not fmu_module._log_sinks
-    assert len(run(asm)) == 11
+    assert_released(fmi_calls, "s", "fmi2DoStep", {"Discard": 2, "Fatal": 4}[status])
+    # in step 5, c1, c2 and p (before s in the order) stepped; s failed: 6 doSteps each
+    # for c1, c2, p and 6 calls (5 OK, the failing one) for s
+    for name in ("c1", "c2", "p", "s"):
+        assert [c[0] for c in fmi_calls.calls[name]].count("fmi2DoStep") == 6, name
+    assert len(run(asm)) == 11  # a new run works
 
 
-def test_failure_in_initialisation_names_the_variable(fmus, monkeypatch):
-    original = fmu_module.FMUInstance.set_parameters
-
-    def failing(self, values):
-        if self.name == "c2":
-            raise self.error("fmi2SetReal", 3, variable="k")
-        return original(self, values)
-
-    monkeypatch.setattr(fmu_module.FMUInstance, "set_parameters", failing)
+@pytest.mark.parametrize("ordering", ["gauss-seidel", "jacobi"])
+def test_discard_names_component_call_time_and_logged_reason(fmus, fmi_calls, ordering):
+    h = 0.1
     with pytest.raises(SimulationError) as info:
-        run(chain(fmus, n=2))
+        run(faulty(fmus, h=h, ordering=ordering), params={"f.fail_at": 0.3, "f.mode": 0})
     err = info.value
-    assert err.component == "c2" and err.variable == "k" and err.time == 0.0
-    assert "variable 'k'" in str(err) and len(err.result) == 0
-    assert not fmu_module._log_sinks
+    t3 = 3 * h
+    assert (err.component, err.call, err.time) == ("f", "fmi2DoStep", t3)
+    assert err.reason == f"[Error] fault (f): refuses to step at t={t3!r}", err.reason
+    assert str(err) == f"component 'f': fmi2DoStep returned Discard at t = {t3!r} s: " \
+                       f"{err.reason}"
+    assert err.result["time"].tolist() == [k * h for k in range(4)]
+    assert_same(err.result["s.y"], [0, 1, 2, 3])
+    assert_same(err.result["f.n_steps"], [0, 1, 2, 3])
+    assert_released(fmi_calls, "f", "fmi2DoStep", 2)
+
+
+def test_nan_output_stops_the_run_at_the_consumer_that_refuses_it(fmus, fmi_calls):
+    """f's output turns NaN after its step at t_5 (f itself returns OK); g refuses the
+    NaN input in the next step: the error names g, its doStep at t_6 and g's reason,
+    and the record keeps the NaN it was given (row 6)."""
+    h = 0.1
+    with pytest.raises(SimulationError) as info:
+        run(faulty(fmus, h=h), params={"f.fail_at": 0.5, "f.mode": 2})
+    err = info.value
+    t6 = 6 * h
+    assert (err.component, err.call, err.time) == ("g", "fmi2DoStep", t6)
+    assert err.reason == f"[Error] fault (g): t={t6!r}: input u is not finite (nan)"
+    assert f"component 'g': fmi2DoStep returned Discard at t = {t6!r} s" in str(err)
+    result = err.result
+    assert len(result) == 7
+    assert_same(result["f.y"][:6], [0, 0, 1, 2, 3, 4])  # f passes s's value on
+    assert math.isnan(result["f.y"][6])
+    assert_same(result["g.y"], [0, 0, 0, 1, 2, 3, 4])
+    assert [c for c in fmi_calls.calls["f"] if c[0] == "fmi2DoStep" and c[1]] == []
+    assert_released(fmi_calls, "g", "fmi2DoStep", 2)
+
+
+def test_exception_in_do_step_is_fatal_and_the_instance_is_left_alone(fmus, fmi_calls):
+    h = 0.1
+    with pytest.raises(SimulationError) as info:
+        run(faulty(fmus, h=h), params={"f.fail_at": 0.2, "f.mode": 1})
+    err = info.value
+    t2 = 2 * h
+    assert (err.component, err.call, err.time) == ("f", "fmi2DoStep", t2)
+    assert str(err).startswith(f"component 'f': fmi2DoStep returned Fatal at t = {t2!r} s: ")
+    assert "RuntimeError" in err.reason and f"fault (f): do_step raises at t={t2!r}" in \
+        err.reason, err.reason
+    assert len(err.result) == 3
+    assert_released(fmi_calls, "f", "fmi2DoStep", 4)
+
+
+def test_exception_in_a_getter_is_fatal_in_get_real(fmus, fmi_calls):
+    h = 0.1
+    with pytest.raises(SimulationError) as info:
+        run(faulty(fmus, h=h), params={"f.fail_at": 0.4, "f.mode": 3})
+    err = info.value
+    t4 = 4 * h
+    assert (err.component, err.call, err.time) == ("f", "fmi2GetReal", t4)
+    assert "returned Fatal" in str(err)
+    assert "fault (f): y cannot be read after the failing step" in err.reason, err.reason
+    assert len(err.result) == 5
+    assert_released(fmi_calls, "f", "fmi2GetReal", 4)
+
+
+def test_exception_in_exit_initialization_mode_is_fatal(fmus, fmi_calls):
+    with pytest.raises(SimulationError) as info:
+        run(faulty(fmus), params={"f.mode": 4})
+    err = info.value
+    assert (err.component, err.call, err.time) == ("f", "fmi2ExitInitializationMode", 0.0)
+    assert str(err).startswith("component 'f': fmi2ExitInitializationMode returned Fatal "
+                               "at t = 0.0 s: ")
+    assert "fault (f): exit_initialization_mode raises" in err.reason, err.reason
+    assert len(err.result) == 0 and err.result.dtype.names[0] == "time"
+    assert_released(fmi_calls, "f", "fmi2ExitInitializationMode", 4)
+    assert "fmi2DoStep" not in [c[0] for calls in fmi_calls.calls.values() for c in calls]
+
+
+def test_failure_in_initialisation_names_the_variable(fmus, fmi_calls):
+    """A parameter the FMU refuses (its setter raises): Fatal from fmi2SetReal, naming
+    the variable, before any instance entered initialisation."""
+    with pytest.raises(SimulationError) as info:
+        run(faulty(fmus), params={"f.limit": -1.0})
+    err = info.value
+    assert (err.component, err.call, err.variable, err.time) == ("f", "fmi2SetReal", "limit",
+                                                                 0.0)
+    assert str(err).startswith("component 'f': fmi2SetReal (variable 'limit') returned Fatal "
+                               "at t = 0.0 s: ")
+    assert "fault (f): limit=-1.0 must be >= 0" in err.reason, err.reason
+    assert len(err.result) == 0
+    assert_released(fmi_calls, "f", "fmi2SetReal", 4, initialised=False)
+
+
+# pythonfmu 0.7.0 turns every Python exception into fmi2Fatal and a False from do_step
+# into fmi2Discard: no pythonfmu FMU returns fmi2Error or fmi2Warning from a call the
+# master makes, so these two statuses are faked on top of the real calls.
+@pytest.mark.parametrize(("code", "status", "tail"), [
+    (3, "Error", ["fmi2FreeInstance"]),
+    (1, "Warning", ["fmi2Terminate", "fmi2FreeInstance"]),
+])
+def test_error_and_warning_stop_the_run(fmus, fmi_calls, code, status, tail):
+    h = 0.1
+    t3 = 3 * h
+    fmi_calls.fake("f", "fmi2DoStep", code, lambda _c, t, *_: t >= t3 - 1e-12)
+    with pytest.raises(SimulationError) as info:
+        run(faulty(fmus, h=h))
+    err = info.value
+    assert (err.component, err.call, err.time) == ("f", "fmi2DoStep", t3)
+    assert str(err) == (f"component 'f': fmi2DoStep returned {status} at t = {t3!r} s "
+                        "(the FMU logged no reason)")
+    assert len(err.result) == 4
+    assert fmi_calls.after("f", "fmi2DoStep") == tail
+    assert_released(fmi_calls, "f", "fmi2DoStep", code)
+
+
+def test_simulate_keeps_the_rows_of_a_failed_run(fmus):
+    """The same failure through ``simulate`` on a prepared assembly."""
+    checked = prepare(faulty(fmus, n=20, h=0.05), RunOptions(params={"f.fail_at": 0.5}))
+    with pytest.raises(SimulationError) as info:
+        simulate(checked)
+    err = info.value
+    assert (err.component, err.call, err.time) == ("f", "fmi2DoStep", 10 * 0.05)
+    assert err.result.dtype == record_dtype(checked)
+    assert len(err.result) == 11
+    assert_same(err.result["s.y"], range(11))
 
 
 def test_process_exits_cleanly_after_fatal_errors(fmus):
@@ -454,6 +683,8 @@ def test_start_time_offsets_the_grid(fmus):
 
 
 def test_python_level_failure_becomes_simulation_error(fmus, monkeypatch):
+    # A failure in the master's own Python code (here while reading outputs) is not
+    # something an FMU can cause, so it is made by patching FMUInstance.get_outputs.
     original = fmu_module.FMUInstance.get_outputs
 
     def broken(self, time=None):

@@ -1,9 +1,10 @@
 """Build the master's test FMUs (helper for the tests and the benchmark, not an FMU).
 
-:func:`build_test_fmus` builds ``QfTestSource``, ``QfTestGain`` and ``QfTestLatch`` with
-pythonfmu into a folder, once per process, and adds the quadfmu ``Timing`` vendor
-annotation (:func:`add_timing_annotation`) for their interval outputs: the gain's
-commands ``y`` and ``z`` and the latch's applied input ``a_act``.
+:func:`build_test_fmus` builds ``QfTestSource``, ``QfTestGain``, ``QfTestLatch`` and
+``QfTestFault`` (fails on purpose) with pythonfmu into a folder, once per process, and
+adds the quadfmu ``Timing`` vendor annotation (:func:`add_timing_annotation`) for their
+interval outputs: the gain's commands ``y`` and ``z`` and the latch's applied input
+``a_act``.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ TEST_FMUS = {
     "qf_test_source": ("QfTestSource.fmu", ()),
     "qf_test_gain": ("QfTestGain.fmu", ("y", "z")),
     "qf_test_latch": ("QfTestLatch.fmu", ("a_act",)),
+    "qf_test_fault": ("QfTestFault.fmu", ()),
 }
 
 _built: dict[str, Path] = {}
@@ -51,7 +53,7 @@ def add_timing_annotation(fmu: Path, interval: tuple[str, ...] | list[str]) -> N
 
 
 def build_test_fmus(dest: Path | None = None) -> dict[str, Path]:
-    """Build the test FMUs (once per process) and return {"source"|"gain"|"latch": path}.
+    """Build the test FMUs (once per process): {"source"|"gain"|"latch"|"fault": path}.
 
     Parameters
     ----------
