@@ -925,8 +925,13 @@ def write_partial(iterations, out: str | os.PathLike, command: str, error: str) 
 
 
 # -- CLI ---------------------------------------------------------------------------------
-def command_line(options: IdentifyOptions, update_defaults: bool = False) -> str:
-    """The ``quadfmu identify`` command that reproduces ``options`` (for provenance)."""
+def command_line(options: IdentifyOptions, update_defaults: bool = False,
+                 defaults_file: str | os.PathLike | None = None) -> str:
+    """The ``quadfmu identify`` command that reproduces ``options`` (for provenance).
+
+    ``defaults_file`` (the ``--defaults-file`` of ``--update-defaults``) is named only
+    when it is not the shipped file.
+    """
     import shlex
 
     d = IdentifyOptions()
@@ -940,6 +945,8 @@ def command_line(options: IdentifyOptions, update_defaults: bool = False) -> str
         parts.append(f"--fmu-dir {shlex.quote(options.fmu_dir)}")
     if update_defaults:
         parts.append("--update-defaults")
+        if defaults_file is not None and Path(defaults_file).resolve() != DEFAULTS_FILE.resolve():
+            parts.append(f"--defaults-file {shlex.quote(str(defaults_file))}")
     return " ".join(parts)
 
 
@@ -955,8 +962,11 @@ def cmd_identify(args) -> int:
         )
     except ValueError as e:
         return _err(str(e))
+    if args.defaults_file is not None and not args.update_defaults:
+        return _err("--defaults-file is the file --update-defaults rewrites: "
+                    "give --update-defaults too")
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "identify")
-    command = command_line(options, args.update_defaults)
+    command = command_line(options, args.update_defaults, args.defaults_file)
     try:
         result = identify(options)
     except IdentificationError as e:
@@ -974,11 +984,16 @@ def cmd_identify(args) -> int:
           f"{100 * ph['max_offdiag_rel']:.3f} %); {result.wall_time_s:.1f} s")
     if args.update_defaults:
         if not result.converged:
-            return _err("--update-defaults: not converged; the shipped defaults are unchanged")
-        path = update_defaults(result.F1, result.G, source_line(result, command))
+            target = DEFAULTS_FILE if args.defaults_file is None else Path(args.defaults_file)
+            return _err(f"--update-defaults: not converged (last relative change "
+                        f"{result.final.change:.3e} > eps {options.eps:g}); {target} is "
+                        "unchanged")
+        path = update_defaults(result.F1, result.G, source_line(result, command),
+                               path=args.defaults_file)
         print(f"rewrote {path}")
-        print("the FMUs embed these defaults: rebuild them (`quadfmu build`) and commit "
-              f"{DEFAULTS_RELATIVE.as_posix()} together with fmus/", file=sys.stderr)
+        if path.resolve() == DEFAULTS_FILE.resolve():
+            print("the FMUs embed these defaults: rebuild them (`quadfmu build`) and commit "
+                  f"{DEFAULTS_RELATIVE.as_posix()} together with fmus/", file=sys.stderr)
     return 0
 
 
@@ -1009,6 +1024,10 @@ def register(subparsers) -> None:
     p.add_argument("--fmu-dir", default=None,
                    help=f"where to find the FMUs (default: the assembly's, {FMU_DIR.name}/)")
     p.add_argument("--update-defaults", action="store_true",
-                   help=f"rewrite {DEFAULTS_RELATIVE.as_posix()} with the result (then rebuild "
-                        "the FMUs and commit)")
+                   help=f"rewrite {DEFAULTS_RELATIVE.as_posix()} (or --defaults-file) with the "
+                        "result, only if the run converged (then rebuild the FMUs and commit)")
+    p.add_argument("--defaults-file", default=None, metavar="FILE",
+                   help=f"with --update-defaults: the file to rewrite instead of "
+                        f"{DEFAULTS_RELATIVE.as_posix()} (e.g. a copy, to try the update "
+                        "without touching the tracked file)")
     p.set_defaults(func=cmd_identify)
