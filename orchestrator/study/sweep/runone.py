@@ -1,0 +1,93 @@
+"""One run of a study, executed in a worker process (or in-process for ``--workers 1``).
+
+:func:`run_one` flies a :class:`~orchestrator.study.sweep.plan.RunSpec` and returns
+its row: the sampled values, every metric of :func:`orchestrator.metrics.compute`
+(the names of ``quadfmu simulate``'s metrics.json), ``status`` (``ok`` or ``failed``),
+``reason`` and the machine-dependent ``wall_s``, ``worker``, ``host``. A
+:class:`orchestrator.master.SimulationError` (an FMU's error, a diverged plant) is a
+failed row, not an exception. A lock makes a worker with several threads still fly
+one co-simulation at a time. No signal handler is installed here.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import os
+import socket
+import threading
+import time
+
+from orchestrator import assembly as asm
+from orchestrator import master
+from orchestrator import metrics as mt
+from orchestrator.study.sweep.fmucache import cached_path
+from orchestrator.study.sweep.model import METRICS
+from orchestrator.study.sweep.plan import RunSpec
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
+
+__all__ = ["build_assembly", "fly", "metrics_of", "run_one"]
+
+_lock = threading.Lock()
+_assemblies: dict = {}
+#: Seconds from the task's start to the first step of the last run (bench only).
+last_setup_s: list[float] = []
+
+
+def build_assembly(spec: RunSpec) -> asm.Assembly:
+    """The run's assembly, its FMUs taken from this machine's digest-keyed cache."""
+    key = (spec.assembly_toml, spec.fmus)
+    a = _assemblies.get(key)
+    if a is None:
+        a = asm.parse_assembly(tomllib.loads(spec.assembly_toml))
+        paths = {comp: str(cached_path(digest, name)) for comp, name, digest in spec.fmus}
+        comps = tuple(dataclasses.replace(c, fmu=paths[c.name]) for c in a.components)
+        a = dataclasses.replace(a, components=comps)
+        for path in paths.values():
+            if not os.path.isfile(path):
+                raise FileNotFoundError(f"{path}: not in this worker's FMU cache (is the "
+                                        "quadfmu FMU plugin registered?)")
+        _assemblies.clear()  # one study at a time: keep the cache small
+        _assemblies[key] = a
+    return a
+
+
+def fly(spec: RunSpec):
+    """The run's record (raises :class:`orchestrator.master.SimulationError`)."""
+    return master.run(build_assembly(spec), params=dict(spec.params) or None)
+
+
+def metrics_of(rec) -> dict:
+    """Every metric of :data:`METRICS` (NaN when the record cannot give it)."""
+    m = mt.compute(rec) if len(rec) > 1 else {}
+    return {k: float(m[k]) if k in m else math.nan for k in METRICS}
+
+
+def run_one(spec: RunSpec) -> dict:
+    """Fly one run and return its row (see the module docstring)."""
+    t0 = time.perf_counter()
+    status, reason = "ok", ""
+    with _lock:
+        try:
+            rec = fly(spec)
+        except master.SimulationError as exc:
+            status, reason = "failed", " | ".join(str(exc).split("\n"))[:1000] or repr(exc)
+            rec = None
+    if rec is not None:
+        values = metrics_of(rec)
+        bad = [k for k in ("rms_ex", "rms_ey", "rms_ez") if not math.isfinite(values[k])]
+        if bad:
+            status, reason = "failed", f"diverged: {', '.join(bad)} not finite"
+    else:
+        values = {k: math.nan for k in METRICS}
+    row = {"run_id": spec.run_id, "draw": spec.draw, "variant": spec.variant}
+    row.update(dict(spec.params))
+    row.update(values)
+    row.update({"status": status, "reason": reason, "wall_s": time.perf_counter() - t0,
+                "worker": f"{socket.gethostname()}:{os.getpid()}",
+                "host": socket.gethostname()})
+    return row
