@@ -257,7 +257,10 @@ def test_loop_stops_at_max_iter_without_convergence():
     assert all(it.change > 0.1 for it in res.iterations[1:])
 
 
-def test_cli_verb_update_defaults_is_the_only_writer(tmp_path, monkeypatch, capsys):
+def test_cli_verb_writes_defaults_only_with_update_defaults(tmp_path, monkeypatch, capsys):
+    """The verb's control flow with the model in place of the master (the real flights:
+    tests/claims/test_identify_claims.py). DEFAULTS_FILE points at a temp file, so the
+    tracked file is never at stake."""
     from orchestrator import cli
 
     target = tmp_path / "mfismc_defaults.json"
@@ -274,8 +277,40 @@ def test_cli_verb_update_defaults_is_the_only_writer(tmp_path, monkeypatch, caps
                      "--update-defaults"]) == 0
     d = json.loads(target.read_text())
     assert_allclose(d["G"], G_TRUE, atol=1e-7)
-    assert "--update-defaults" in d["source"]
+    assert "--update-defaults" in d["source"] and "--defaults-file" not in d["source"]
     assert "quadfmu build" in capsys.readouterr().err
+
+    # --defaults-file: that file is rewritten instead, and named in the provenance
+    other = tmp_path / "copy.json"
+    assert cli.main(["identify", "--t1", "1", "--out", str(tmp_path / "d"),
+                     "--update-defaults", "--defaults-file", str(other)]) == 0
+    assert f"--defaults-file {other}" in json.loads(other.read_text())["source"]
+    assert "quadfmu build" not in capsys.readouterr().err  # not the shipped file
+    assert cli.main(["identify", "--out", str(tmp_path / "e"),
+                     "--defaults-file", str(other)]) == 2
+    assert "give --update-defaults too" in capsys.readouterr().err
 
     assert cli.main(["identify", "--eps", "-1", "--out", str(tmp_path / "c")]) == 2
     assert "eps=-1" in capsys.readouterr().err
+
+
+def test_cli_verb_update_defaults_refuses_a_run_that_did_not_converge(tmp_path, monkeypatch,
+                                                                      capsys):
+    from orchestrator import cli
+
+    class Drifting(FakeFlyer):
+        def __call__(self, flight):
+            self.G = self.G * 1.5
+            return super().__call__(flight)
+
+    target = tmp_path / "mfismc_defaults.json"
+    target.write_text("untouched")
+    monkeypatch.setattr(idf, "DEFAULTS_FILE", target)
+    real = idf.identify
+    monkeypatch.setattr(idf, "identify", lambda o: real(o, progress=None, fly=Drifting()))
+    assert cli.main(["identify", "--t1", "1", "--max-iter", "2", "--out", str(tmp_path / "a"),
+                     "--update-defaults"]) == 2
+    err = capsys.readouterr().err
+    assert "--update-defaults: not converged" in err and f"{target} is unchanged" in err
+    assert target.read_text() == "untouched"
+    assert (tmp_path / "a" / "identified.json").is_file()  # the run's own result is kept
