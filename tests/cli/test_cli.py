@@ -8,8 +8,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from numpy.testing import assert_allclose
 
 from orchestrator.record import read_csv
+from tests.fmu.test_build import assert_info_matches_model_description
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -34,10 +36,26 @@ def test_build_writes_every_fmu_identical_to_committed(fmu_dir):
 
 
 def test_info(fmu_dir):
-    proc = quadfmu("info", fmu_dir / "PositionASMC.fmu")
+    from controller_fmu.laws.asmc import ASMCLaw, ASMCParams
+
+    path = fmu_dir / "PositionASMC.fmu"
+    proc = quadfmu("info", path)
     assert proc.returncode == 0, proc.stderr
-    for needle in ("PositionASMC", "Inputs (18)", "Outputs", "sigma_x", "xbar_scale[12]", "1/s"):
-        assert needle in proc.stdout, needle
+    assert proc.stdout.splitlines()[0].startswith("PositionASMC  (PositionASMC.fmu, FMI 2.0, ")
+    info = assert_info_matches_model_description(proc.stdout, path)
+    # what the controller's own sources say, independently of the model description
+    assert list(info["Inputs"]) == list(ASMCLaw.INPUTS) and len(ASMCLaw.INPUTS) == 18
+    assert list(info["Outputs"]) == list(ASMCLaw.OUTPUTS)
+    assert info["Inputs"]["vz"][:3] == ("Real", "m/s", "0")
+    assert info["Outputs"]["T"][:3] == ("Real", "N", None)
+    p = ASMCParams()
+    kind, unit, default, desc = info["Parameters"]["sigma_x"]
+    assert (kind, unit) == ("Real", "1/s") and desc.startswith("sliding-surface gain sigma")
+    assert_allclose(float(default), p.sigma_x, rtol=1e-12)
+    scale = [info["Parameters"][f"xbar_scale[{i}]"] for i in range(1, 13)]
+    assert "xbar_scale[13]" not in info["Parameters"]
+    assert_allclose([float(row[2]) for row in scale], p.xbar_scale, rtol=1e-12)
+    assert info["Parameters"]["n_neurons"][:2] == ("Integer", "-")
     bad = quadfmu("info", "NoSuch.fmu")
     assert bad.returncode == 2 and "no FMU" in bad.stderr
 

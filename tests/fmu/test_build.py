@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
-import pytest
+from numpy.testing import assert_allclose
 
 from orchestrator import build
 
@@ -114,10 +115,76 @@ def test_fmu_refuses_to_start_beside_another_build(built_fmus, tmp_path):
     assert "refusing to start" in out, out
 
 
-@pytest.mark.parametrize("name", ["QuadrotorPlant"])
-def test_info_lists_ports_units_and_defaults(name):
-    from orchestrator.fmu_info import describe
+INFO_SECTION = re.compile(r"(Inputs|Outputs|Parameters) \((\d+)\):")
 
-    text = describe(COMMITTED / f"{name}.fmu")
-    for needle in ("Inputs (4)", "T ", "N.m", "Parameters", "w_max", "1000"):
-        assert needle in text
+
+def parse_info(text: str) -> dict[str, dict[str, tuple]]:
+    """Read ``quadfmu info`` text back: {section: {name: (type, unit, default, description)}}.
+
+    A row is ``name type unit default description`` (outputs have no default: None);
+    each section's heading count must equal its number of rows.
+    """
+    sections: dict[str, dict[str, tuple]] = {}
+    counts = {}
+    section = None
+    for line in text.splitlines():
+        heading = INFO_SECTION.fullmatch(line)
+        if heading:
+            section = heading[1]
+            sections[section], counts[section] = {}, int(heading[2])
+        elif section is not None and line.strip():
+            assert line.startswith("  "), line
+            fields = line.split()
+            name, kind, unit = fields[:3]
+            if section == "Outputs":
+                default, desc = None, fields[3:]
+            else:
+                default, desc = fields[3], fields[4:]
+            assert name not in sections[section], f"{name} listed twice"
+            sections[section][name] = (kind, unit, default, " ".join(desc))
+    assert {k: len(v) for k, v in sections.items()} == counts
+    return sections
+
+
+def assert_info_matches_model_description(text: str, path: Path) -> dict:
+    """Every input, output and parameter of the FMU, in declaration order, with its
+    type, unit ("-" for a unitless non-Real), start value and description."""
+    from fmpy import read_model_description
+
+    info = parse_info(text)
+    md = read_model_description(str(path), validate=False)
+    for section, causality in (("Inputs", "input"), ("Outputs", "output"),
+                               ("Parameters", "parameter")):
+        expected = {
+            v.name: (v.type, v.unit or "-", None if causality == "output" else str(v.start),
+                     " ".join(v.description.split()))
+            for v in md.modelVariables if v.causality == causality
+        }
+        assert list(info[section]) == list(expected), section
+        assert info[section] == expected, section
+    return info
+
+
+def test_info_lists_ports_units_and_defaults():
+    from orchestrator.fmu_info import describe
+    from plant_fmu.dynamics import PlantParams, QuadrotorPlantLaw
+
+    path = COMMITTED / "QuadrotorPlant.fmu"
+    text = describe(path)
+    assert text.splitlines()[0].startswith("QuadrotorPlant  (QuadrotorPlant.fmu, FMI 2.0, ")
+    info = assert_info_matches_model_description(text, path)
+    # what the plant's own sources say, independently of the model description
+    p = PlantParams()
+    assert list(info["Inputs"]) == ["T", "Mx", "My", "Mz"]
+    assert list(info["Outputs"]) == list(QuadrotorPlantLaw.OUTPUTS)
+    kind, unit, default, desc = info["Inputs"]["T"]
+    assert (kind, unit) == ("Real", "N") and desc.startswith("Commanded total thrust")
+    assert_allclose(float(default), p.m * p.g, rtol=1e-12)  # hover thrust
+    assert info["Inputs"]["Mx"][:3] == ("Real", "N.m", "0")
+    assert info["Outputs"]["z"][:3] == ("Real", "m", None)
+    assert info["Outputs"]["saturated"][:2] == ("Real", "1")
+    for name, unit in (("m", "kg"), ("w_max", "rad/s"), ("g", "m/s2"), ("Jz", "kg.m2")):
+        kind, got_unit, default, _ = info["Parameters"][name]
+        assert (kind, got_unit) == ("Real", unit), name
+        assert_allclose(float(default), getattr(p, name), rtol=1e-12, err_msg=name)
+    assert info["Parameters"]["n_substeps"][:3] == ("Integer", "-", str(p.n_substeps))
