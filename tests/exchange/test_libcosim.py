@@ -15,8 +15,15 @@ Why the engines are not bit-identical: libcosim keeps time as integer nanosecond
 that h differs from our 0.001 by an ulp at almost every step, and ``t + h`` (the time the
 trajectory is evaluated at) from ours at about a quarter of them. The trajectory's outputs
 differ (by 1e-16) only at those steps (checked below), and the plant integrates over an h
-that is an ulp off; the loop carries these to about 1e-15 on positions and angles after
-2 s, far inside the 1e-9 demanded here.
+that is an ulp off; the loop carries these to a few 1e-15 after 2 s.
+
+The README (Interpretation, FMI and tools) states "libcosim agrees with our Jacobi run to
+4e-15 on every plant state": every state output (position, angles, velocities, body
+rates, and the measured angles and rates) is held at 4.5e-15, the largest value that
+still reads 4e-15 (measured worst: 3.77e-15, on q). The outputs computed from the
+states carry that further and have their own bounds, about twice the measured worst:
+rotor speeds (square roots of the allocation, up to 1000 rad/s) 4.8e-12 rad/s,
+applied thrust and torques 6.6e-14.
 """
 
 from __future__ import annotations
@@ -32,6 +39,8 @@ import pytest
 from orchestrator import master
 from orchestrator.assembly import load_assembly
 from orchestrator.ssp import write_ssp
+
+pytestmark = pytest.mark.slow
 
 pytest.importorskip("libcosimpy")
 
@@ -52,16 +61,19 @@ PARAMS = {
     "plant.seed": 7,
 }
 
-#: Plant outputs by class, with the absolute tolerance (positions and angles: 1e-9).
+#: README: "to 4e-15 on every plant state" (4.5e-15 is the largest value reading 4e-15)
+STATE_TOL = 4.5e-15
+
+#: Plant outputs by class, with the absolute tolerance (see the module docstring).
 CLASSES = {
-    "position": (("x", "y", "z"), 1e-9),
-    "angle": (("phi", "theta", "psi"), 1e-9),
-    "world velocity": (("vx", "vy", "vz"), 1e-9),
-    "body velocity": (("u", "v", "w"), 1e-9),
-    "body rate": (("p", "q", "r"), 1e-9),
-    "measured": (("phi_m", "theta_m", "psi_m", "p_m", "q_m", "r_m"), 1e-9),
-    "rotor speed": (("w1", "w2", "w3", "w4"), 1e-9 * 1000.0),  # rad/s, w_max = 1000
-    "actuation": (("T_act", "Mx_act", "My_act", "Mz_act"), 1e-9 * 100.0),
+    "position": (("x", "y", "z"), STATE_TOL),
+    "angle": (("phi", "theta", "psi"), STATE_TOL),
+    "world velocity": (("vx", "vy", "vz"), STATE_TOL),
+    "body velocity": (("u", "v", "w"), STATE_TOL),
+    "body rate": (("p", "q", "r"), STATE_TOL),
+    "measured": (("phi_m", "theta_m", "psi_m", "p_m", "q_m", "r_m"), STATE_TOL),
+    "rotor speed": (("w1", "w2", "w3", "w4"), 1e-11),  # rad/s, w_max = 1000
+    "actuation": (("T_act", "Mx_act", "My_act", "Mz_act"), 1.5e-13),  # N, N m
     "saturated": (("saturated",), 0.0),
 }
 TRAJECTORY = ("xd", "yd", "zd", "psid")
