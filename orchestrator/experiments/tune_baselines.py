@@ -573,6 +573,11 @@ def _write_report(out: Path, r: dict) -> None:
                      f"{s['J_placeholder_2x']:.6f} | {s['J_tuned_2x']:.6f} | "
                      f"{s['placeholder_check']} | {s['tuned_check']} | "
                      f"{s['evaluations']} | {s['choice']} |")
+    for law, s in r["summary"].items():
+        if s["choice"] != "tuned" and s["placeholder_check"] != "passed":
+            lines += ["", f"**{law}**: the placeholders, kept by the never-detune rule, do "
+                      f"not pass the stability check themselves ({s['placeholder_check']}); "
+                      "the rule compares them on the tuning flight alone."]
     lines += ["", "Gains chosen:", ""]
     for law, g in r["gains"].items():
         lines.append(f"- **{law}**: " + ", ".join(f"{k} = {v:g}" for k, v in g.items()))

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
 
 from orchestrator import metrics
 from orchestrator.experiments.common import PAPER_ASSEMBLY, POSITION_FMUS, Flight, fly
@@ -30,8 +31,23 @@ def hover_runs(fmu_dir):
                           fmu_dir=fmu_dir)) for b in BASELINES}
 
 
-def test_hover_target_is_1m_away():
-    assert np.linalg.norm(TARGET - START) == pytest.approx(1.0, rel=1e-12)
+def test_hover_targets_are_1m_from_the_plants_start(built_fmus):
+    """START is the built plant's default initial position, so this module's hover step is
+    1 m long; so is the tuning's stability check (README "Baseline tuning": a 1 m
+    hover-step check) from the tuning flight's initial position."""
+    from fmpy import read_model_description
+
+    from orchestrator.experiments.tune_baselines import CHECK_FLIGHT, TUNING_FLIGHT
+
+    md = read_model_description(str(built_fmus["QuadrotorPlant"]), validate=False)
+    starts = {v.name: float(v.start) for v in md.modelVariables if v.name in ("x0", "y0", "z0")}
+    assert_allclose([starts[k] for k in ("x0", "y0", "z0")], START, rtol=0, atol=0)
+    assert_allclose(np.linalg.norm(TARGET - START), 1.0, rtol=1e-12)
+    check_start = [CHECK_FLIGHT[f"plant.{a}0"] for a in "xyz"]
+    assert check_start == [TUNING_FLIGHT[f"plant.{a}0"] for a in "xyz"]
+    check_target = [CHECK_FLIGHT[f"trajectory.c{a}"] for a in "xyz"]
+    assert CHECK_FLIGHT["trajectory.shape"] == 3  # hover
+    assert_allclose(np.linalg.norm(np.subtract(check_target, check_start)), 1.0, rtol=1e-12)
 
 
 @pytest.mark.parametrize("name", BASELINES)
