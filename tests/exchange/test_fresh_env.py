@@ -5,7 +5,9 @@ neither quadfmu nor pythonfmu is installed there). Each FMU is driven there by
 ``tests/fmu/fmu_driver.py`` (which never imports quadfmu) on realistic inputs (the
 regression inputs, held over each step) and must give what it gives in this environment;
 then the per-FMU regression references are checked with the venv's fmpy. The test is
-skipped, with the reason, only when pip cannot reach the package index.
+skipped, with the reason, only when pip cannot reach the package index (under ``CI=true``
+that skip is a failure: see tests/conftest.py). The venv gets the same fmpy version as this
+environment, since the driver hooks fmpy's call wrapper.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import subprocess
 import sys
 import venv
 from concurrent.futures import ThreadPoolExecutor
+from importlib.metadata import version
 from pathlib import Path
 
 import numpy as np
@@ -41,7 +44,8 @@ def fresh_python(tmp_path_factory) -> str:
     python = str(folder / ("Scripts" if os.name == "nt" else "bin") / "python")
     env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
     proc = subprocess.run([python, "-m", "pip", "install", "--disable-pip-version-check",
-                           "--no-input", "--retries", "2", "--timeout", "30", "numpy", "fmpy"],
+                           "--no-input", "--retries", "2", "--timeout", "30", "numpy",
+                           f"fmpy=={version('fmpy')}"],  # the driver reads fmpy internals
                           capture_output=True, text=True, timeout=900, env=env)
     if proc.returncode != 0:
         log = proc.stdout + proc.stderr
