@@ -164,6 +164,9 @@ def make_parser() -> argparse.ArgumentParser:
         mod = f"{__package__}.experiments.{verb}"
         if importlib.util.find_spec(mod) is not None:
             importlib.import_module(mod).register(sub)
+    from orchestrator.study.sweep.verb import register as register_sweep
+
+    register_sweep(sub)
     return p
 
 
