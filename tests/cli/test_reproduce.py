@@ -1,5 +1,6 @@
-"""`quadfmu reproduce`: the steps it runs and the report it assembles (sub-commands faked;
-each real sub-command has its own tests)."""
+"""`quadfmu reproduce`: what the real end-to-end run (tests/claims/test_reproduce_real.py,
+the default study reduced) does not reach: the steps of ``--full``, the reduced options
+given to every step, and the report of a failed step (sub-commands faked)."""
 
 from __future__ import annotations
 
@@ -20,7 +21,23 @@ def test_default_refiles_committed_results_and_full_relearns(tmp_path):
         assert s.argv[s.argv.index("--fmu-dir") + 1] == str(tmp_path / "fmus")
 
 
-def test_report_collects_every_step_and_marks_failures(tmp_path, monkeypatch):
+def test_reduced_options_reach_every_flight_length(tmp_path):
+    flag = {"simulate": "--t-end", "identify": "--t1", "tune-baselines": "--t-end",
+            "compare": "--t-end", "tune": "--t1"}
+    for full in (False, True):
+        for s in rp.steps(tmp_path, full=full, seeds=1, t_end=4.5, refly=2):
+            verb = s.argv[0]
+            assert s.argv[s.argv.index(flag[verb]) + 1] == "4.5", s.argv
+            if verb == "compare":
+                assert s.argv[s.argv.index("--seeds") + 1] == "1"
+            if verb == "tune":
+                assert s.argv[s.argv.index("--refly") + 1] == "2"
+        # without them every verb keeps its own defaults (the README's study)
+        for s in rp.steps(tmp_path, full=full, seeds=3):
+            assert "--t-end" not in s.argv and "--t1" not in s.argv and "--refly" not in s.argv
+
+
+def test_report_marks_a_failed_step(tmp_path, monkeypatch):
     calls = []
 
     def fake_run(argv, cwd, log_path):
@@ -38,6 +55,17 @@ def test_report_collects_every_step_and_marks_failures(tmp_path, monkeypatch):
     assert failed == 1
     text = (tmp_path / "r" / "report.md").read_text()
     assert "| identify | FAILED |" in text and "| compare | ok |" in text
-    assert "![fig](compare/fig.png)" in text  # sub-report links point into its folder
-    assert "## # simulate" not in text and "### simulate" in text
+    assert "(no report: the step failed, see `identify.log`)" in text
+    summary = (tmp_path / "r" / "summary.json").read_text()
+    assert '"exit": 3' in summary
     assert calls[0][:2] == ("build", "--out")
+    assert len(calls) == 6  # a failed step does not stop the study
+
+
+def test_reduced_options_are_validated_before_anything_is_written(tmp_path, capsys):
+    from orchestrator import cli
+
+    for argv in (["--t-end", "0"], ["--seeds", "0"], ["--refly", "0"]):
+        assert cli.main(["reproduce", "--out", str(tmp_path / "r"), *argv]) == 2, argv
+        assert "must be" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
