@@ -151,11 +151,12 @@ def test_attitude_pid_settling_and_residual_errors(nominal):
     for a in ("theta", "psi"):  # never settles: n/a (NaN) in the verb's table
         assert math.isnan(_f(att[("PID", a)], "settling_s")), a
     th = att[("PID", "theta")]
-    # README: "a 0.3–0.5° oscillation"; measured over the last 20 s: mean |e| 0.28°,
-    # amplitude 0.56° (the oscillation keeps that amplitude from 10 s on)
-    assert_rounds_to(_f(th, "steady_state_deg"), "0.3", "attitude PID theta mean |e|, last 20 s")
-    assert_rounds_to(_f(th, "max_abs_last_deg"), "0.6",
-                     "attitude PID theta oscillation amplitude [°] (README: 0.5)")
+    # README: "a 0.3–0.5° oscillation"; measured over the last 20 s: amplitude 0.56°
+    # (the same from 10 s on), mean |e| 0.28° (README correction proposed)
+    assert_rounds_to(_f(th, "max_abs_last_deg"), "0.56",
+                     "attitude PID theta oscillation amplitude, last 20 s [°]")
+    assert_rounds_to(_f(th, "steady_state_deg"), "0.28",
+                     "attitude PID theta mean |e|, last 20 s [°]")
     ps = att[("PID", "psi")]
     assert_rounds_to(_f(ps, "max_abs_last_deg"), "2.4", "attitude PID psi ramp error [°]")
     assert_rounds_to(_f(ps, "max_abs_after_2s_deg"), "2.4", "attitude PID psi max error [°]")
