@@ -2,8 +2,8 @@
 
 The whole study runs as a user would (a subprocess from the repository, every step a
 real ``quadfmu`` sub-command on the FMUs it builds under ``--out``), reduced to fit a
-test (``--t-end 5 --seeds 1 --refly 2``: 5 s flights, one RBF seed per preset, two
-noise-on re-flights; about 35 s on a 2-core machine instead of about 3 minutes). The
+test (``--t-end 3 --seeds 1 --refly 2``: 3 s flights, one RBF seed per preset, two
+noise-on re-flights; 15 to 30 s on a 2-core machine instead of about 3 minutes). The
 figures of a reduced run are not the README's; this module holds what does not depend on
 the flight length: every step succeeds, ``report.md`` carries every step's section with
 its figures linked to PNG files that exist, and the command "writes only under
@@ -35,7 +35,7 @@ from tests.claims.conftest import REPO, quadfmu
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
-REDUCED = ("--t-end", "5", "--seeds", "1", "--refly", "2")
+REDUCED = ("--t-end", "3", "--seeds", "1", "--refly", "2")
 
 #: the figures each step's report links (file names inside the step's folder)
 FIGURES = {
@@ -160,12 +160,12 @@ def test_every_step_ok(run):
 
 def test_report_names_the_reduced_run(run):
     report = (run["out"] / "report.md").read_text()
-    assert f"`quadfmu reproduce --out {run['out']} --seeds 1 --t-end 5 --refly 2`" in report
+    assert f"`quadfmu reproduce --out {run['out']} --seeds 1 --t-end 3 --refly 2`" in report
     assert "**Reduced run**" in report and "not the README's" in report
     # and every step was given the reduced options
     logs = {n: (run["out"] / f"{n}.log") for n in FIGURES}
     assert all(p.is_file() for p in logs.values())
-    assert "--t-end 5" in run["proc"].stderr and "--t1 5" in run["proc"].stderr
+    assert "--t-end 3" in run["proc"].stderr and "--t1 3" in run["proc"].stderr
     assert "--refly 2" in run["proc"].stderr
 
 
