@@ -3,7 +3,7 @@
     python bench/bench_inprocess.py [--t-end 5] [--repeat 5]
 
 Both runs read assemblies/paper.toml and produce identical records
-(tests/assembly/test_inprocess.py); this prints the median wall time per step of
+(tests/loops/test_inprocess.py); this prints the median wall time per step of
 each, side by side in one run, and their ratio.
 """
 
@@ -13,10 +13,10 @@ import argparse
 import statistics
 import time
 
-from orchestrator import master
-from orchestrator.experiments.common import PAPER_ASSEMBLY
-from orchestrator.inprocess import run_inprocess
-from orchestrator.master import RunOptions
+from orchestrator.cosim import master
+from orchestrator.cosim.master import RunOptions
+from orchestrator.fmubuild.inprocess import run_inprocess
+from orchestrator.study.common import PAPER_ASSEMBLY
 
 
 def main():

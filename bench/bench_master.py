@@ -1,10 +1,10 @@
 """Benchmark the master's hot loop against a naive loop on fmpy's wrappers.
 
-Builds the master's three test FMUs (``tests/assembly/fmu_src``) into a temporary
+Builds the master's three test FMUs (``tests/cosim/fmu_src``) into a temporary
 folder and runs the same 3-FMU Gauss-Seidel assembly (source -> gain -> latch, with the
 latch fed back into the gain; every output recorded) for ``--steps`` steps with:
 
-* ``master``: :func:`orchestrator.master.run` (preallocated ctypes arrays, raw
+* ``master``: :func:`orchestrator.cosim.master.run` (preallocated ctypes arrays, raw
   ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal``, preindexed numpy gathers);
 * ``naive``: a loop on fmpy's ``FMU2Slave.setReal``/``doStep``/``getReal`` wrappers, a
   dict of values and a list of rows;
@@ -29,20 +29,20 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "assembly" / "fmu_src"))
+sys.path.insert(0, str(ROOT / "tests" / "cosim" / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 from fmpy import extract, read_model_description  # noqa: E402
 from fmpy.fmi2 import FMU2Slave  # noqa: E402
 
-from orchestrator.assembly import (  # noqa: E402
+from orchestrator.cosim.assembly import (  # noqa: E402
     Assembly,
     Component,
     Connection,
     Experiment,
     check_assembly,
 )
-from orchestrator.master import simulate  # noqa: E402
+from orchestrator.cosim.master import simulate  # noqa: E402
 
 H = 1e-3
 ORDER = ("gain", "latch", "source")

@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from .experiments import VERBS
-from .experiments.common import ATTITUDE_FMUS, FMU_DIR, PAPER_ASSEMBLY, POSITION_FMUS, REPO
+from orchestrator.study import VERBS
+from orchestrator.study.common import ATTITUDE_FMUS, FMU_DIR, PAPER_ASSEMBLY, POSITION_FMUS, REPO
 
 DEFAULT_ASSEMBLY = PAPER_ASSEMBLY
 
@@ -32,7 +32,7 @@ def _err(msg: str) -> int:
 
 # -- build ------------------------------------------------------------------
 def cmd_build(args) -> int:
-    from . import build
+    from orchestrator.fmubuild import build
 
     out = Path(args.out)
     paths = build.build_all(out, names=args.only or None,
@@ -49,7 +49,7 @@ def cmd_build(args) -> int:
 
 # -- info -------------------------------------------------------------------
 def cmd_info(args) -> int:
-    from .fmu_info import describe
+    from orchestrator.cosim.info import describe
 
     path = Path(args.fmu)
     if not path.exists() and (FMU_DIR / path).exists():
@@ -65,7 +65,7 @@ def cmd_info(args) -> int:
 # -- simulate ---------------------------------------------------------------
 def apply_swaps(assembly, position=None, attitude=None):
     """Swap the FMU of the ``position``/``attitude`` role (a flag overrides the file)."""
-    from .experiments.common import swap_roles
+    from orchestrator.study.common import swap_roles
 
     return swap_roles(assembly, position, attitude, warn=lambda m: print(m, file=sys.stderr))
 
@@ -86,8 +86,9 @@ def parse_sets(items) -> dict:
 
 
 def cmd_simulate(args) -> int:
-    from . import assembly as asm
-    from . import master, record, report
+    from orchestrator.cosim import assembly as asm
+    from orchestrator.cosim import master, record
+    from orchestrator.study import report
 
     try:
         a = asm.load_assembly(args.assembly)
@@ -161,7 +162,7 @@ def make_parser() -> argparse.ArgumentParser:
     import importlib.util
 
     for verb in VERBS:
-        mod = f"{__package__}.experiments.{verb}"
+        mod = f"{__package__}.study.{verb}"
         if importlib.util.find_spec(mod) is not None:
             importlib.import_module(mod).register(sub)
     from orchestrator.study.sweep.verb import register as register_sweep

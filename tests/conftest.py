@@ -19,7 +19,7 @@ DATA = REPO / "tests" / "data"
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> dict:
     """Every available FMU built from the working tree into a temp folder: name -> path."""
-    from orchestrator import build
+    from orchestrator.fmubuild import build
 
     out = tmp_path_factory.mktemp("fmus")
     paths = build.build_all(out)

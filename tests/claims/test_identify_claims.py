@@ -20,7 +20,7 @@ import pytest
 from fmpy import read_model_description
 from numpy.testing import assert_allclose
 
-from orchestrator.experiments import identify as idf
+from orchestrator.study import identify as idf
 from tests.claims.conftest import assert_rounds_to, quadfmu
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]

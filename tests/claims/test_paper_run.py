@@ -19,7 +19,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.record import read_csv
+from orchestrator.cosim.record import read_csv
 from tests.claims.conftest import assert_rounds_to, quadfmu
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]

@@ -30,7 +30,7 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.experiments import reproduce as rp
+from orchestrator.study import reproduce as rp
 from tests.claims.conftest import REPO, quadfmu
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]

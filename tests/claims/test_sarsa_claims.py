@@ -17,7 +17,7 @@ import json
 
 import pytest
 
-from orchestrator.experiments import sarsa
+from orchestrator.study import sarsa
 
 from .conftest import assert_rounds_to, quadfmu
 

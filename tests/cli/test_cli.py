@@ -10,7 +10,7 @@ from pathlib import Path
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.record import read_csv
+from orchestrator.cosim.record import read_csv
 from tests.fmu.test_build import assert_info_matches_model_description
 
 REPO = Path(__file__).resolve().parents[2]

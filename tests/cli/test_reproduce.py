@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.experiments import reproduce as rp
+from orchestrator.study import reproduce as rp
 
 
 def test_default_refiles_committed_results_and_full_relearns(tmp_path):

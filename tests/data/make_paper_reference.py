@@ -21,8 +21,8 @@ T_END = 10.0
 
 
 def reference(fmu_dir=None) -> np.ndarray:
-    from orchestrator import master
-    from orchestrator.experiments.common import PAPER_ASSEMBLY
+    from orchestrator.cosim import master
+    from orchestrator.study.common import PAPER_ASSEMBLY
 
     rec = master.run(PAPER_ASSEMBLY, t_end=T_END, fmu_dir=fmu_dir)
     keep = rec[["time", *COLUMNS]][::EVERY]
@@ -33,7 +33,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--fmu-dir", default=None)
     args = ap.parse_args()
-    from orchestrator.record import write_csv
+    from orchestrator.cosim.record import write_csv
 
     write_csv(reference(args.fmu_dir), HERE / "paper_10s.csv")
     print(f"wrote {HERE / 'paper_10s.csv'}")

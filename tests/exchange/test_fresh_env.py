@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator.experiments import regress
+from orchestrator.study import regress
 
 REPO = Path(__file__).resolve().parents[2]
 DRIVER = REPO / "tests" / "fmu" / "fmu_driver.py"

@@ -36,9 +36,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import master
-from orchestrator.assembly import load_assembly
-from orchestrator.ssp import write_ssp
+from orchestrator.cosim import master
+from orchestrator.cosim.assembly import load_assembly
+from orchestrator.cosim.ssp import write_ssp
 
 pytestmark = pytest.mark.slow
 

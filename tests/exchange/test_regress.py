@@ -1,8 +1,8 @@
 """Per-FMU regression: each FMU alone through fmpy.simulate_fmu against its reference.
 
-Each FMU runs in its own process (``python -I orchestrator/experiments/regress.py``, which
+Each FMU runs in its own process (``python -I orchestrator/study/regress.py``, which
 imports only numpy and fmpy), as a user of another tool would run it; see the module
-docstring of :mod:`orchestrator.experiments.regress` for how fmpy feeds the inputs.
+docstring of :mod:`orchestrator.study.regress` for how fmpy feeds the inputs.
 When an FMU's behaviour changes on purpose, ``quadfmu regress --update`` regenerates the
 references (and the last test here checks that it reproduces the stored files exactly).
 """
@@ -16,8 +16,8 @@ import sys
 import numpy as np
 import pytest
 
-from orchestrator.experiments import regress
-from orchestrator.fmu import fmu_info
+from orchestrator.cosim.fmu import fmu_info
+from orchestrator.study import regress
 
 DATA = regress.DATA
 MANIFEST = regress.load_manifest(DATA)

@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from orchestrator import master
-from orchestrator.assembly import AssemblyError, check_assembly, load_assembly
-from orchestrator.ssp import NS, SSD_NAME, parse_unit, read_ssp, write_ssp
+from orchestrator.cosim import master
+from orchestrator.cosim.assembly import AssemblyError, check_assembly, load_assembly
+from orchestrator.cosim.ssp import NS, SSD_NAME, parse_unit, read_ssp, write_ssp
 
 REPO = Path(__file__).resolve().parents[2]
 PAPER = REPO / "assemblies" / "paper.toml"

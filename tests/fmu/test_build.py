@@ -11,7 +11,7 @@ from pathlib import Path
 
 from numpy.testing import assert_allclose
 
-from orchestrator import build
+from orchestrator.fmubuild import build
 
 REPO = Path(__file__).resolve().parents[2]
 COMMITTED = REPO / "fmus"
@@ -166,7 +166,7 @@ def assert_info_matches_model_description(text: str, path: Path) -> dict:
 
 
 def test_info_lists_ports_units_and_defaults():
-    from orchestrator.fmu_info import describe
+    from orchestrator.cosim.info import describe
     from plant_fmu.dynamics import PlantParams, QuadrotorPlantLaw
 
     path = COMMITTED / "QuadrotorPlant.fmu"

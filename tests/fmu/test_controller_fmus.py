@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.build import FMUS
+from orchestrator.fmubuild.build import FMUS
 from tests.conftest import drive
 from tests.fmu.test_plant_fmu import assert_clean, assert_fails_in_do_step
 

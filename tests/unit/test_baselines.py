@@ -23,7 +23,7 @@ from controller_fmu.laws.common import ATTITUDE_INPUTS, POSITION_INPUTS
 from controller_fmu.position_bs import PositionBS
 from controller_fmu.position_pid import PositionPID
 from controller_fmu.position_smc import PositionSMC
-from orchestrator.experiments.tune_baselines import PLACEHOLDERS
+from orchestrator.study.tune_baselines import PLACEHOLDERS
 
 G = 9.81
 M_NOM = 1.5
@@ -453,7 +453,7 @@ def test_attitude_pid_yaw_ramp_error_and_feedforward():
 
 
 def test_tuning_grid_time_scales_the_placeholders():
-    from orchestrator.experiments import tune_baselines as tb
+    from orchestrator.study import tune_baselines as tb
 
     g = tb.scaled("pid", 2.0, 0.5)
     p = PLACEHOLDERS["pid"]
@@ -470,7 +470,7 @@ def test_tuning_grid_time_scales_the_placeholders():
 
 
 def test_tuning_knobs_tie_x_and_y_and_cover_every_gain():
-    from orchestrator.experiments import tune_baselines as tb
+    from orchestrator.study import tune_baselines as tb
 
     for law, knobs in tb.KNOBS.items():
         fields_ = [f for k in knobs for f in k.fields]
@@ -482,7 +482,7 @@ def test_tuning_knobs_tie_x_and_y_and_cover_every_gain():
 
 
 def test_tuning_score_and_options():
-    from orchestrator.experiments import tune_baselines as tb
+    from orchestrator.study import tune_baselines as tb
 
     rec = np.zeros(4, dtype=[(n, float) for n in tb.RECORD])
     rec["trajectory.xd"] = [0.3, 0.0, 0.0, 0.0]  # rms 0.15
@@ -496,7 +496,7 @@ def test_tuning_score_and_options():
 
 
 def test_gains_file_text_is_deterministic_and_loadable(tmp_path):
-    from orchestrator.experiments import tune_baselines as tb
+    from orchestrator.study import tune_baselines as tb
 
     opts = tb.TuneOptions(out=str(tmp_path))
     summary = {"bs": {"choice": "tuned", "J_placeholder": 0.2, "J_tuned": 0.1}}

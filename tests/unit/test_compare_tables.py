@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.experiments.compare import (
+from orchestrator.study.compare import (
     CompareOptions,
     attitude_summary,
     jobs_for,

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator.experiments import identify as idf
-from orchestrator.metrics import Roles
+from orchestrator.study import identify as idf
+from orchestrator.study.metrics import Roles
 
 H = 1e-3
 STATES = ("phi", "theta", "psi", "p", "q", "r")

@@ -1,4 +1,4 @@
-"""SARSA tuning, the parts that need no FMI (SPEC §5; orchestrator/experiments/sarsa.py)."""
+"""SARSA tuning, the parts that need no FMI (SPEC §5; orchestrator/study/sarsa.py)."""
 
 from __future__ import annotations
 
@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.experiments import sarsa
-from orchestrator.experiments.sarsa import (
+from orchestrator.study import sarsa
+from orchestrator.study.sarsa import (
     CHANNELS,
     PAPER_THRESHOLDS,
     AgentState,

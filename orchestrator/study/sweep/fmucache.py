@@ -7,7 +7,7 @@ there. The cache is a folder of the worker's user (``$QUADFMU_FMU_CACHE``, else
 worker restarts, and the plugin runs again on workers that join or restart later.
 A file, once written, never changes (it is created with a hard link, never replaced):
 the master's extraction cache (keyed by path, size and mtime in
-:func:`orchestrator.fmu.extract_fmu`) then extracts each FMU once per worker process
+:func:`orchestrator.cosim.fmu.extract_fmu`) then extracts each FMU once per worker process
 and reuses it for every later run in that process.
 """
 

@@ -13,7 +13,7 @@ import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from orchestrator.files import atomic_write, atomic_write_with
+from orchestrator.cosim.files import atomic_write, atomic_write_with
 from orchestrator.study.sweep.model import METRICS
 from orchestrator.study.sweep.plan import Plan
 

@@ -11,8 +11,8 @@ import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
-from orchestrator import assembly as asm
-from orchestrator.experiments.common import swap_roles
+from orchestrator.cosim import assembly as asm
+from orchestrator.study.common import swap_roles
 from orchestrator.study.sweep.model import Study, StudyError
 from orchestrator.study.sweep.sampling import Element, applied, draw_sample
 

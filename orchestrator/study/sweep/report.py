@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.report import PAPER_TABLE2
+from orchestrator.study.report import PAPER_TABLE2
 from orchestrator.study.sweep.plan import NOMINAL_DRAW
 
 __all__ = ["bootstrap_median", "paired", "percentiles", "write_report"]

@@ -1,10 +1,10 @@
 """One run of a study, executed in a worker process (or in-process for ``--workers 1``).
 
 :func:`run_one` flies a :class:`~orchestrator.study.sweep.plan.RunSpec` and returns
-its row: the sampled values, every metric of :func:`orchestrator.metrics.compute`
+its row: the sampled values, every metric of :func:`orchestrator.study.metrics.compute`
 (the names of ``quadfmu simulate``'s metrics.json), ``status`` (``ok`` or ``failed``),
 ``reason`` and the machine-dependent ``wall_s``, ``worker``, ``host``. A
-:class:`orchestrator.master.SimulationError` (an FMU's error, a diverged plant) is a
+:class:`orchestrator.cosim.master.SimulationError` (an FMU's error, a diverged plant) is a
 failed row, not an exception. A lock makes a worker with several threads still fly
 one co-simulation at a time. No signal handler is installed here.
 """
@@ -18,9 +18,9 @@ import socket
 import threading
 import time
 
-from orchestrator import assembly as asm
-from orchestrator import master
-from orchestrator import metrics as mt
+from orchestrator.cosim import assembly as asm
+from orchestrator.cosim import master
+from orchestrator.study import metrics as mt
 from orchestrator.study.sweep.fmucache import cached_path
 from orchestrator.study.sweep.model import METRICS
 from orchestrator.study.sweep.plan import RunSpec
@@ -57,7 +57,7 @@ def build_assembly(spec: RunSpec) -> asm.Assembly:
 
 
 def fly(spec: RunSpec):
-    """The run's record (raises :class:`orchestrator.master.SimulationError`)."""
+    """The run's record (raises :class:`orchestrator.cosim.master.SimulationError`)."""
     return master.run(build_assembly(spec), params=dict(spec.params) or None)
 
 

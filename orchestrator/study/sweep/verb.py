@@ -13,7 +13,7 @@ import sys
 import time
 from pathlib import Path
 
-from orchestrator.files import atomic_write
+from orchestrator.cosim.files import atomic_write
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.sweep.model import METRICS, StudyError
 from orchestrator.study.sweep.parse import dumps_study, load_study, with_overrides
@@ -187,7 +187,8 @@ def _is_cancel(error) -> bool:
 
 
 def _replay(args) -> int:
-    from orchestrator import master, record, report
+    from orchestrator.cosim import master, record
+    from orchestrator.study import report
     from orchestrator.study.sweep import journal
     from orchestrator.study.sweep.fmucache import install
     from orchestrator.study.sweep.plan import make_plan

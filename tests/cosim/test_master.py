@@ -30,8 +30,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 
-from orchestrator import fmu as fmu_module  # noqa: E402
-from orchestrator.assembly import (  # noqa: E402
+from orchestrator.cosim import fmu as fmu_module  # noqa: E402
+from orchestrator.cosim.assembly import (  # noqa: E402
     Assembly,
     AssemblyError,
     Component,
@@ -40,7 +40,7 @@ from orchestrator.assembly import (  # noqa: E402
     load_assembly,
     write_assembly,
 )
-from orchestrator.master import (  # noqa: E402
+from orchestrator.cosim.master import (  # noqa: E402
     RunOptions,
     SimulationError,
     prepare,
@@ -48,7 +48,7 @@ from orchestrator.master import (  # noqa: E402
     run,
     simulate,
 )
-from orchestrator.record import read_csv, write_csv  # noqa: E402
+from orchestrator.cosim.record import read_csv, write_csv  # noqa: E402
 
 NAN = float("nan")
 
@@ -655,7 +655,7 @@ def test_process_exits_cleanly_after_fatal_errors(fmus):
         sys.path.insert(0, {str(Path(__file__).resolve().parent / "fmu_src")!r})
         import qf_test_build
         from test_master import chain
-        from orchestrator.master import SimulationError, run
+        from orchestrator.cosim.master import SimulationError, run
         fmus = qf_test_build.build_test_fmus()
         asm = chain(fmus, n=10)
         for mode in (1, 0, 1, 1, 0, 1):
@@ -703,7 +703,7 @@ def test_python_level_failure_becomes_simulation_error(fmus, monkeypatch):
 
 def test_exit_hook_for_pythonfmu_state_is_harmless_mid_process(fmus):
     """The atexit hook that releases pythonfmu's interpreter state in order (see
-    orchestrator.fmu) may run while libraries stay loaded: later runs still work."""
+    orchestrator.cosim.fmu) may run while libraries stay loaded: later runs still work."""
     first = run(chain(fmus, n=3))
     assert any("QfTestSource" in p for p in fmu_module._library_paths)
     fmu_module._release_pythonfmu_states()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .files import atomic_write_with
+from orchestrator.cosim.files import atomic_write_with
 
 __all__ = ["read_csv", "read_npz", "to_2d", "write_csv", "write_npz"]
 
@@ -68,7 +68,7 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     Parameters
     ----------
     result : numpy.ndarray
-        Structured record from :func:`orchestrator.master.run`.
+        Structured record from :func:`orchestrator.cosim.master.run`.
     path : str or PathLike
 
     Returns

@@ -2,7 +2,7 @@
 
 Every position controller flies the paper's scenario (the assembly's 100 s circle, the
 paper's initial state and d1) with the same attitude controller (MFISMC), the same step
-and the same metrics (:func:`orchestrator.metrics.compute`):
+and the same metrics (:func:`orchestrator.study.metrics.compute`):
 
 * PositionASMC with both presets of SPEC §4, preset 0 ``paper`` and 1 ``active``, each
   over several RBF seeds (mean ± sd), and the baselines PID, BS and SMC (their default
@@ -23,7 +23,7 @@ and the same metrics (:func:`orchestrator.metrics.compute`):
   (``position.adapt = 0``), so the network's contribution shows.
 
 Runs are independent and run in parallel processes
-(:func:`~orchestrator.experiments.common.parallel_map`); each worker computes the
+(:func:`~orchestrator.study.common.parallel_map`); each worker computes the
 metrics at full rate and returns them with decimated signals for the figures.
 """
 
@@ -42,8 +42,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import atomic_write as atomic_write_text
-from .common import PAPER_ASSEMBLY, REPO, Flight, fly, log, parallel_map
+from orchestrator.cosim.files import atomic_write as atomic_write_text
+from orchestrator.study.common import PAPER_ASSEMBLY, REPO, Flight, fly, log, parallel_map
 
 SCENARIOS = ("nominal", "mass-20")
 #: start of the "steady" RMS columns, s (after the climb to the circle's start)
@@ -75,7 +75,7 @@ CONTROLLERS = {
     "bs": ("BS", "bs", {}),
     "smc": ("SMC", "smc", {}),
 }
-#: the paper's Table 2 column of each of our rows (orchestrator.report.PAPER_TABLE2)
+#: the paper's Table 2 column of each of our rows (orchestrator.study.report.PAPER_TABLE2)
 PAPER_KEY = {"asmc-paper": "proposed", "asmc-active": "proposed", "pid": "pid", "bs": "bs",
              "smc": "smc"}
 
@@ -256,8 +256,8 @@ def attitude_summary(t, errors: Mapping, frac=0.02, floor=SETTLE_FLOOR, window=2
 
 def run_job(job: Job) -> dict:
     """Fly one comparison run; metrics at full rate, signals decimated (worker side)."""
-    from .. import metrics
-    from ..master import SimulationError
+    from orchestrator.cosim.master import SimulationError
+    from orchestrator.study import metrics
 
     t0 = time.perf_counter()
     failed = None
@@ -469,7 +469,7 @@ def jobs_for(options: CompareOptions) -> list[Job]:
 
 
 def _table2_rows(results, options) -> list[dict]:
-    from ..report import PAPER_TABLE2
+    from orchestrator.study.report import PAPER_TABLE2
 
     rows = []
     keys = [k for k in CONTROLLERS if any(r["key"] == k and r["group"] == "table"
@@ -522,9 +522,9 @@ def baseline_gains_flown(options: CompareOptions) -> dict:
     """
     from fmpy import read_model_description
 
-    from ..assembly import load_assembly
-    from .common import POSITION_FMUS
-    from .tune_baselines import GAINS_FILE, PLACEHOLDERS
+    from orchestrator.cosim.assembly import load_assembly
+    from orchestrator.study.common import POSITION_FMUS
+    from orchestrator.study.tune_baselines import GAINS_FILE, PLACEHOLDERS
 
     folder = Path(load_assembly(options.assembly, fmu_dir=options.fmu_dir, check=False).fmu_dir)
     doc = json.loads(Path(GAINS_FILE).read_text(encoding="utf-8"))
@@ -566,7 +566,7 @@ def gains_note(g: Mapping) -> str:
 def ranking_notes(rows: Sequence[Mapping], scenario: str, gains: Mapping | None = None
                   ) -> list[str]:
     """Paragraphs comparing our ranking with the paper's, with the likely reasons."""
-    from ..report import PAPER_TABLE2
+    from orchestrator.study.report import PAPER_TABLE2
 
     by = {r["key"]: r for r in rows}
     names = {"asmc-paper": "proposed", "pid": "PID", "bs": "BS", "smc": "SMC"}
@@ -910,7 +910,7 @@ def _write_report(out: Path, s: dict) -> None:
 
 
 def _cmd(args) -> int:
-    from ..cli import new_out_dir
+    from orchestrator.cli import new_out_dir
 
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "compare")
     try:

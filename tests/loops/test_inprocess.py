@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator import master
-from orchestrator.experiments.common import PAPER_ASSEMBLY
-from orchestrator.inprocess import run_inprocess
-from orchestrator.master import RunOptions
+from orchestrator.cosim import master
+from orchestrator.cosim.master import RunOptions
+from orchestrator.fmubuild.inprocess import run_inprocess
+from orchestrator.study.common import PAPER_ASSEMBLY
 
 
 @pytest.mark.parametrize("ordering", ["gauss-seidel", "jacobi"])

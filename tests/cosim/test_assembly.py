@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 
-from orchestrator.assembly import (  # noqa: E402
+from orchestrator.cosim.assembly import (  # noqa: E402
     AssemblyError,
     check_assembly,
     load_assembly,
@@ -21,8 +21,8 @@ from orchestrator.assembly import (  # noqa: E402
     time_grid,
     write_assembly,
 )
-from orchestrator.fmu import fmu_info, read_interval_outputs  # noqa: E402
-from orchestrator.record import read_csv, read_npz, write_csv, write_npz  # noqa: E402
+from orchestrator.cosim.fmu import fmu_info, read_interval_outputs  # noqa: E402
+from orchestrator.cosim.record import read_csv, read_npz, write_csv, write_npz  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -25,7 +25,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .common import REPO, log
+from orchestrator.study.common import REPO, log
 
 
 @dataclass(frozen=True)
@@ -181,7 +181,7 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None
 
 
 def _cmd(args) -> int:
-    from ..cli import _err, new_out_dir
+    from orchestrator.cli import _err, new_out_dir
 
     if args.t_end is not None and not args.t_end > 0:
         return _err(f"--t-end {args.t_end:g}: must be > 0 s")

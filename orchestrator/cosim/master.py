@@ -54,8 +54,8 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2Real
 
-from .assembly import Assembly, CheckedAssembly, check_assembly, load_assembly
-from .fmu import FMUError, FMUInstance, format_failure
+from orchestrator.cosim.assembly import Assembly, CheckedAssembly, check_assembly, load_assembly
+from orchestrator.cosim.fmu import FMUError, FMUInstance, format_failure
 
 __all__ = ["RunOptions", "SimulationError", "prepare", "record_dtype", "run", "simulate"]
 
@@ -281,7 +281,7 @@ def simulate(checked: CheckedAssembly, progress: bool = False) -> np.ndarray:
     Parameters
     ----------
     checked : CheckedAssembly
-        From :func:`orchestrator.assembly.check_assembly` or :func:`prepare`.
+        From :func:`orchestrator.cosim.assembly.check_assembly` or :func:`prepare`.
     progress : bool
         Show a tqdm bar on stderr.
 

@@ -14,9 +14,10 @@ import json
 
 import pytest
 
-from orchestrator import cli, master
-from orchestrator.experiments import sarsa
-from orchestrator.experiments.common import PAPER_ASSEMBLY
+from orchestrator import cli
+from orchestrator.cosim import master
+from orchestrator.study import sarsa
+from orchestrator.study.common import PAPER_ASSEMBLY
 
 T1 = "2"
 POOR = ("--set", "attitude.k1_phi=0.1", "--set", "attitude.k1_theta=0.1",

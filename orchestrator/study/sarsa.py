@@ -9,7 +9,7 @@ eq. (33) with SARSA, one learner per channel (φ/p, θ/q, ψ/r). Here:
   and each learner reads its own channel's errors from that one record.
 - *State* of a channel: the pair (E_l, E_j) of mean absolute errors of its angle
   (e_l = x3d − x3) and rate (e_j = ẋ3d − x4) against the raw set-points
-  (:func:`orchestrator.metrics.attitude_errors`), in degrees and degrees per second,
+  (:func:`orchestrator.study.metrics.attitude_errors`), in degrees and degrees per second,
   each binned by the paper's thresholds with ``numpy.searchsorted(thr, E,
   side="right")`` (n thresholds give n + 1 bins; values beyond the last threshold
   fall in the last bin).
@@ -57,8 +57,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import files
-from .common import PAPER_ASSEMBLY, REPO, Flight, build_assembly, fly, log, parallel_map
+from orchestrator.cosim import files
+from orchestrator.study.common import (
+    PAPER_ASSEMBLY,
+    REPO,
+    Flight,
+    build_assembly,
+    fly,
+    log,
+    parallel_map,
+)
 
 #: channels: (angle, rate) error names; the learner of channel l tunes k1_l and tau_l
 CHANNELS = ("phi", "theta", "psi")
@@ -577,7 +585,7 @@ def run_agent(out: Path, options: SarsaOptions, baseline: Baseline, index: int, 
 
 
 def _roles(assembly):
-    from ..metrics import Roles
+    from orchestrator.study.metrics import Roles
 
     names = {}
     for role in ("trajectory", "position", "attitude", "plant"):
@@ -589,11 +597,11 @@ def _roles(assembly):
 def mae_degrees(rec, roles=None) -> dict[str, float]:
     """Mean absolute angle and rate errors of a record (degrees, degrees/s).
 
-    Errors against the raw set-points (:func:`orchestrator.metrics.attitude_errors`),
+    Errors against the raw set-points (:func:`orchestrator.study.metrics.attitude_errors`),
     averaged over every row of the record (0 ≤ t ≤ T1), i.e. E_i = (1/T1)∫|e_i|dt on
     the uniform grid.
     """
-    from ..metrics import DEFAULT_ROLES, attitude_errors
+    from orchestrator.study.metrics import DEFAULT_ROLES, attitude_errors
 
     err = attitude_errors(rec, roles or DEFAULT_ROLES)
     return {k: float(np.degrees(np.nanmean(np.abs(err[k])))) for k in ERRORS}
@@ -642,7 +650,7 @@ class FlightEnv:
 
     def fly(self, gains: Mapping, seed: int | None = None, noise: bool | None = None):
         """MAEs (degrees, degrees/s) of one flight, or a str naming the failure."""
-        from ..master import SimulationError
+        from orchestrator.cosim.master import SimulationError
 
         f = replace(self.flight, params=self.params(gains, seed, noise))
         try:
@@ -686,7 +694,7 @@ def _refly_job(item) -> dict | str:
 
 def original_gains(flight: Flight, attitude: str) -> dict[str, float]:
     """k1 and τ the attitude component flies with: override, else assembly, else FMU start."""
-    from ..fmu import fmu_info
+    from orchestrator.cosim.fmu import fmu_info
 
     a = build_assembly(flight)
     comp = a.component(attitude)
@@ -916,7 +924,7 @@ def _options_from_args(args) -> SarsaOptions:
 
 
 def _settings_from_args(args) -> dict:
-    from ..cli import parse_sets
+    from orchestrator.cli import parse_sets
 
     return {
         "assembly": str(Path(args.assembly).resolve()),
@@ -987,7 +995,7 @@ def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mappi
                workers: int | None = None) -> dict:
     """No learning: fly the original and a given tuned set (the committed copy by default)
     noise off, then re-fly both with noise on; same report as a tuning run."""
-    from .common import default_workers
+    from orchestrator.study.common import default_workers
 
     t_start = time.perf_counter()
     out = Path(out)
@@ -1031,7 +1039,7 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
     update_defaults : bool
         Also write the committed :data:`TUNED_PATH`.
     """
-    from .common import default_workers
+    from orchestrator.study.common import default_workers
 
     t_start = time.perf_counter()
     out = Path(out)
@@ -1095,8 +1103,8 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
 
 
 def cmd_tune(args) -> int:
-    from ..cli import REPO as _REPO
-    from ..cli import _err, new_out_dir
+    from orchestrator.cli import REPO as _REPO
+    from orchestrator.cli import _err, new_out_dir
 
     try:
         options = _options_from_args(args)

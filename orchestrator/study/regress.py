@@ -152,7 +152,7 @@ def _release_at_exit(library: str, unzipdir: str) -> None:
 
     The first pythonfmu library loaded stays loaded until exit, and pythonfmu's exit-time
     destructor then touches freed memory (aborts seen as "corrupted double-linked list";
-    ``orchestrator/fmu.py`` explains it): calling its exported ``finalizePythonInterpreter``
+    ``orchestrator/cosim/fmu.py`` explains it): calling its exported ``finalizePythonInterpreter``
     from an atexit handler first avoids that. Then the extraction folder is removed.
     """
     import ctypes
@@ -317,9 +317,9 @@ def record_inputs(fmu_dir: Path, paper: Path) -> dict[str, tuple[list[str], np.n
     component reads at step k exactly the values in record row k of its sources' columns
     (SPEC §7), so row k of the table is what the FMU was given before doStep(t_k).
     """
-    from .. import master
-    from ..assembly import check_assembly, load_assembly
-    from .common import swap_roles
+    from orchestrator.cosim import master
+    from orchestrator.cosim.assembly import check_assembly, load_assembly
+    from orchestrator.study.common import swap_roles
 
     out = {}
     for run, (position, attitude) in RUNS.items():
@@ -359,8 +359,8 @@ def update(fmu_dir: Path, data_dir: Path = DATA, paper: Path | None = None,
 
     import fmpy
 
-    from ..fmu import fmu_info
-    from .common import PAPER_ASSEMBLY
+    from orchestrator.cosim.fmu import fmu_info
+    from orchestrator.study.common import PAPER_ASSEMBLY
 
     data_dir = Path(data_dir)
     data_dir.mkdir(parents=True, exist_ok=True)
@@ -410,7 +410,7 @@ def update(fmu_dir: Path, data_dir: Path = DATA, paper: Path | None = None,
 
 def cmd_regress(args) -> int:
     """Check (default) or regenerate (``--update``) the per-FMU references."""
-    from .common import FMU_DIR
+    from orchestrator.study.common import FMU_DIR
 
     fmu_dir = Path(args.fmu_dir) if args.fmu_dir else FMU_DIR
     data_dir = Path(args.data) if args.data else DATA

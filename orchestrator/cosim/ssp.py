@@ -1,6 +1,6 @@
 """SSP 1.0 archives: write an assembly as one, and read one (ours or another tool's).
 
-:func:`write_ssp` writes an :class:`~orchestrator.assembly.Assembly` as an SSP 1.0 archive:
+:func:`write_ssp` writes an :class:`~orchestrator.cosim.assembly.Assembly` as an SSP 1.0 archive:
 ``SystemStructure.ssd`` (one flat system: components with their Real input and output
 connectors, the connections, one inline parameter binding per component, the units of the
 connectors, the default experiment) and the FMUs under ``resources/``. What SSP 1.0 has no
@@ -11,9 +11,9 @@ the same bytes.
 
 :func:`read_ssp` reads an archive back into an Assembly (extracted once into a cache folder
 keyed by the archive's content hash), and :func:`load_ssp` is what
-:func:`orchestrator.assembly.load_assembly` calls for a path ending in ``.ssp``. The
+:func:`orchestrator.cosim.assembly.load_assembly` calls for a path ending in ``.ssp``. The
 supported subset is documented in ``docs/ssp.md``; anything outside it is refused with an
-:class:`~orchestrator.assembly.AssemblyError` that names the element. Without our
+:class:`~orchestrator.cosim.assembly.AssemblyError` that names the element. Without our
 annotation an archive runs Jacobi (SPEC §7) with h = 1 ms unless the libcosim (OSP)
 ``FixedStepAlgorithm`` annotation gives a step; a missing ``stopTime`` means
 ``startTime + 1 s`` (as in ``fmpy.ssp``).
@@ -39,7 +39,7 @@ from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
-from .assembly import (
+from orchestrator.cosim.assembly import (
     Assembly,
     AssemblyError,
     Component,
@@ -47,7 +47,7 @@ from .assembly import (
     Experiment,
     check_assembly,
 )
-from .fmu import FMUFormatError, FMUInfo, fmu_info
+from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, fmu_info
 
 __all__ = [
     "ANNOTATION_TYPE",
@@ -842,7 +842,7 @@ def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None
     Assembly
         Components refer to the FMUs in the extraction folder (``fmu_dir``); parameters
         are the bindings, converted to the FMUs' types. Not yet checked against the FMUs
-        beyond the connectors (:func:`orchestrator.assembly.check_assembly` does that).
+        beyond the connectors (:func:`orchestrator.cosim.assembly.check_assembly` does that).
 
     Raises
     ------
@@ -866,7 +866,7 @@ def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None
 
 def load_ssp(path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None,
              check: bool = True) -> Assembly:
-    """:func:`read_ssp`, then what :func:`~orchestrator.assembly.load_assembly` does after
+    """:func:`read_ssp`, then what :func:`~orchestrator.cosim.assembly.load_assembly` does after
     reading a file: an optional ``fmu_dir`` override and the check against the FMUs."""
     assembly = read_ssp(path)
     if fmu_dir is not None:

@@ -40,9 +40,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..files import atomic_write
-from ..metrics import DEFAULT_ROLES, Roles
-from .common import FMU_DIR, PAPER_ASSEMBLY, REPO, Flight, log
+from orchestrator.cosim.files import atomic_write
+from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, REPO, Flight, log
+from orchestrator.study.metrics import DEFAULT_ROLES, Roles
 
 __all__ = [
     "COND_MAX",
@@ -437,7 +437,7 @@ class IdentifyOptions:
                       "pairs") from None
         object.__setattr__(self, "params", pairs)
         if not isinstance(self.roles, Roles):
-            raise bad("roles", "it must be an orchestrator.metrics.Roles")
+            raise bad("roles", "it must be an orchestrator.study.metrics.Roles")
 
     def inertia(self) -> tuple[float, float, float]:
         """Jx, Jy, Jz of the scenario: :data:`PAPER_J` unless overridden in ``params``."""
@@ -588,7 +588,7 @@ def identify(
     progress : callable, optional
         Receives one line per experiment (default: stderr); None for silence.
     fly : callable, optional
-        ``Flight -> record``; default :func:`orchestrator.experiments.common.fly`
+        ``Flight -> record``; default :func:`orchestrator.study.common.fly`
         (one master run in this process). Tests may substitute a model.
 
     Returns
@@ -601,8 +601,8 @@ def identify(
         When a flight fails, a regression is impossible, or a G would be refused
         (condition number > 1e6); ``.iterations`` holds the experiments completed.
     """
-    from .. import master
-    from . import common
+    from orchestrator.cosim import master
+    from orchestrator.study import common
 
     options = IdentifyOptions() if options is None else options
     fly = common.fly if fly is None else fly
@@ -887,7 +887,7 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, command: str) 
     dict
         The summary figures (as in identify.md).
     """
-    from ..report import write_json
+    from orchestrator.study.report import write_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -916,7 +916,7 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, command: str) 
 
 def write_partial(iterations, out: str | os.PathLike, command: str, error: str) -> None:
     """iterations.json of a run that stopped early (with the error)."""
-    from ..report import write_json
+    from orchestrator.study.report import write_json
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -953,7 +953,7 @@ def command_line(options: IdentifyOptions, update_defaults: bool = False,
 def cmd_identify(args) -> int:
     import sys
 
-    from ..cli import _err, new_out_dir
+    from orchestrator.cli import _err, new_out_dir
 
     try:
         options = IdentifyOptions(

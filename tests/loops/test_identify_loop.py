@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from orchestrator import cli
-from orchestrator.experiments import identify as idf
+from orchestrator.study import identify as idf
 
 
 def _digest(path):

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator import metrics
-from orchestrator.experiments.common import PAPER_ASSEMBLY, POSITION_FMUS, Flight, fly
+from orchestrator.study import metrics
+from orchestrator.study.common import PAPER_ASSEMBLY, POSITION_FMUS, Flight, fly
 
 BASELINES = ("pid", "bs", "smc")
 START = np.array([0.45, 0.05, 0.45])  # the plant's default (paper) initial position
@@ -37,7 +37,7 @@ def test_hover_targets_are_1m_from_the_plants_start(built_fmus):
     hover-step check) from the tuning flight's initial position."""
     from fmpy import read_model_description
 
-    from orchestrator.experiments.tune_baselines import CHECK_FLIGHT, TUNING_FLIGHT
+    from orchestrator.study.tune_baselines import CHECK_FLIGHT, TUNING_FLIGHT
 
     md = read_model_description(str(built_fmus["QuadrotorPlant"]), validate=False)
     starts = {v.name: float(v.start) for v in md.modelVariables if v.name in ("x0", "y0", "z0")}
@@ -87,7 +87,7 @@ def test_swap_by_flag_equals_swap_by_file(fmu_dir, tmp_path, name):
 
 def test_flown_defaults_are_the_committed_gains(fmu_dir):
     """The FMUs built from this tree declare baseline_gains.json as their defaults."""
-    from orchestrator.experiments.compare import CompareOptions, baseline_gains_flown
+    from orchestrator.study.compare import CompareOptions, baseline_gains_flown
 
     g = baseline_gains_flown(CompareOptions(out="unused", fmu_dir=fmu_dir))
     assert g["stale"] == []

@@ -16,8 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from orchestrator import master, metrics
-from orchestrator.experiments.common import PAPER_ASSEMBLY
+from orchestrator.cosim import master
+from orchestrator.study import metrics
+from orchestrator.study.common import PAPER_ASSEMBLY
 
 M_PLANT, M_NOM, G = 1.5, 1.2, 9.81
 NEED = G * (M_PLANT / M_NOM - 1.0)  # 2.4525 m/s²

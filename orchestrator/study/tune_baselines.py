@@ -57,7 +57,7 @@ Stage 3: selection and check
 
 Everything is deterministic (deterministic flights, deterministic optimiser, results in
 job order), so a rerun reproduces the gains. Grid flights run in parallel processes
-(:func:`~orchestrator.experiments.common.parallel_map`); the baselines' Nelder–Mead
+(:func:`~orchestrator.study.common.parallel_map`); the baselines' Nelder–Mead
 searches run side by side, one process each.
 
 Only ``--update-defaults`` rewrites the committed ``src/controller_fmu/data/
@@ -79,7 +79,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .common import REPO, Flight, fly, log, parallel_map
+from orchestrator.study.common import REPO, Flight, fly, log, parallel_map
 
 #: the committed gains file (read by the baseline laws)
 GAINS_FILE = REPO / "src" / "controller_fmu" / "data" / "baseline_gains.json"
@@ -240,7 +240,7 @@ def score(rec) -> dict:
 
 def _fly_tuning(law, gains, params, t_end, fmu_dir, record=RECORD):
     """(record, failure reason or None, time reached) of one tuning-procedure flight."""
-    from ..master import SimulationError
+    from orchestrator.cosim.master import SimulationError
 
     p = dict(params)
     p.update({f"position.{k}": float(v) for k, v in gains.items()})
@@ -410,7 +410,7 @@ def gains_file_text(gains: dict, summary: dict, options: TuneOptions) -> str:
     """The JSON text of a gains file (deterministic: no dates, sorted where unordered)."""
     doc = {
         "source": (
-            "quadfmu tune-baselines (orchestrator/experiments/tune_baselines.py): "
+            "quadfmu tune-baselines (orchestrator/study/tune_baselines.py): "
             f"bandwidth grid {list(options.grid)} then Nelder-Mead on log-gains, "
             f"{options.fev_per_knob} evaluations per knob, on the upward spiral of "
             f"TUNING_FLIGHT for {options.t_end:g} s with the MFISMC attitude loop; "
@@ -616,7 +616,7 @@ def _plot_convergence(out: Path, grid: dict, nm: dict) -> None:
 
 
 def _cmd(args) -> int:
-    from ..cli import new_out_dir
+    from orchestrator.cli import new_out_dir
 
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "tune-baselines")
     try:

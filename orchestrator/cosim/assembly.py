@@ -74,8 +74,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
-from .files import atomic_write
-from .fmu import FMUFormatError, FMUInfo, coerce_value, fmu_info
+from orchestrator.cosim.files import atomic_write
+from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, coerce_value, fmu_info
 
 try:
     import tomllib
@@ -617,8 +617,8 @@ def load_assembly(
     AssemblyError
         On any error in the file or against the FMUs.
     """
-    if Path(path).suffix.lower() == ".ssp":  # an SSP archive: orchestrator/ssp.py reads it
-        from .ssp import load_ssp
+    if Path(path).suffix.lower() == ".ssp":  # an SSP archive: orchestrator/cosim/ssp.py reads it
+        from orchestrator.cosim.ssp import load_ssp
         return load_ssp(path, fmu_dir=fmu_dir, check=check)
     path = Path(path)
     try:

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import metrics as mt
-from .files import atomic_write_json
+from orchestrator.cosim.files import atomic_write_json
+from orchestrator.study import metrics as mt
 
 # The paper's Table 2 (RMS over 0-100 s, m)
 PAPER_TABLE2 = {

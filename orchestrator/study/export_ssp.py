@@ -1,7 +1,7 @@
 """``quadfmu export-ssp``: write an assembly (and its FMUs) as an SSP 1.0 archive.
 
 ``quadfmu simulate --assembly FILE.ssp`` runs such an archive, or one written by another
-tool (:func:`orchestrator.ssp.read_ssp`; the supported subset is in ``docs/ssp.md``).
+tool (:func:`orchestrator.cosim.ssp.read_ssp`; the supported subset is in ``docs/ssp.md``).
 """
 
 from __future__ import annotations
@@ -9,14 +9,14 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from .common import PAPER_ASSEMBLY
+from orchestrator.study.common import PAPER_ASSEMBLY
 
 
 def cmd_export_ssp(args) -> int:
     """Write the assembly, with the flags' swaps and overrides applied, as an SSP."""
-    from .. import assembly as asm
-    from ..cli import apply_swaps, parse_sets
-    from ..ssp import write_ssp
+    from orchestrator.cli import apply_swaps, parse_sets
+    from orchestrator.cosim import assembly as asm
+    from orchestrator.cosim.ssp import write_ssp
 
     try:
         a = asm.load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
@@ -47,7 +47,7 @@ def register(subparsers) -> None:
     p.add_argument("--assembly", default=str(PAPER_ASSEMBLY),
                    help="assembly TOML or SSP (default: assemblies/paper.toml)")
     p.add_argument("--out", required=True, help="the .ssp file to write")
-    from ..cli import add_run_arguments  # the CLI is loaded: it is registering this verb
+    from orchestrator.cli import add_run_arguments  # the CLI is loaded: it is registering this verb
 
     add_run_arguments(p, set_help="bind a parameter (repeatable)")
     p.set_defaults(func=cmd_export_ssp)

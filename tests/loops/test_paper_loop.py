@@ -22,9 +22,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
-from orchestrator import master, metrics
-from orchestrator.experiments.common import PAPER_ASSEMBLY
-from orchestrator.record import read_csv
+from orchestrator.cosim import master
+from orchestrator.cosim.record import read_csv
+from orchestrator.study import metrics
+from orchestrator.study.common import PAPER_ASSEMBLY
 from tests.conftest import DATA
 from tests.data.make_paper_reference import COLUMNS, EVERY, T_END
 

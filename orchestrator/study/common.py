@@ -78,7 +78,7 @@ def swap_roles(assembly, position=None, attitude=None, warn=None):
 
 def build_assembly(f: Flight):
     """The Assembly object a Flight describes (checked later by the master)."""
-    from ..assembly import load_assembly
+    from orchestrator.cosim.assembly import load_assembly
 
     a = load_assembly(f.assembly, fmu_dir=f.fmu_dir, check=False)
     return swap_roles(a, f.position, f.attitude)
@@ -86,7 +86,7 @@ def build_assembly(f: Flight):
 
 def fly(f: Flight, progress: bool = False):
     """Run one flight; returns the record (raises SimulationError on failure)."""
-    from .. import master
+    from orchestrator.cosim import master
 
     return master.run(build_assembly(f), params=dict(f.params) or None, t_end=f.t_end,
                       dt=f.dt, ordering=f.ordering, record=f.record, progress=progress)
