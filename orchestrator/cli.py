@@ -9,25 +9,16 @@ import time
 from pathlib import Path
 
 from orchestrator.study import VERBS
-from orchestrator.study.common import ATTITUDE_FMUS, FMU_DIR, PAPER_ASSEMBLY, POSITION_FMUS, REPO
+from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, REPO
+from orchestrator.study.verbs import (
+    add_run_arguments,
+    apply_swaps,
+    new_out_dir,
+    parse_sets,
+    usage_error,
+)
 
 DEFAULT_ASSEMBLY = PAPER_ASSEMBLY
-
-
-def new_out_dir(base: Path, stem: str) -> Path:
-    """A fresh folder ``base/stem-YYYYmmdd-HHMMSS[-n]``."""
-    stamp = time.strftime("%Y%m%d-%H%M%S")
-    d = base / f"{stem}-{stamp}"
-    n = 1
-    while d.exists():
-        n += 1
-        d = base / f"{stem}-{stamp}-{n}"
-    return d
-
-
-def _err(msg: str) -> int:
-    print(f"quadfmu: error: {msg}", file=sys.stderr)
-    return 2
 
 
 # -- build ------------------------------------------------------------------
@@ -57,34 +48,12 @@ def cmd_info(args) -> int:
     if not path.exists() and (FMU_DIR / f"{args.fmu}.fmu").exists():
         path = FMU_DIR / f"{args.fmu}.fmu"
     if not path.exists():
-        return _err(f"no FMU at {args.fmu} (nor in {FMU_DIR})")
+        return usage_error(f"no FMU at {args.fmu} (nor in {FMU_DIR})")
     print(describe(path))
     return 0
 
 
 # -- simulate ---------------------------------------------------------------
-def apply_swaps(assembly, position=None, attitude=None):
-    """Swap the FMU of the ``position``/``attitude`` role (a flag overrides the file)."""
-    from orchestrator.study.common import swap_roles
-
-    return swap_roles(assembly, position, attitude, warn=lambda m: print(m, file=sys.stderr))
-
-
-def parse_sets(items) -> dict:
-    """``comp.var=value`` pairs into a dict (numbers parsed)."""
-    out = {}
-    for it in items or ():
-        if "=" not in it:
-            raise ValueError(f"--set {it!r}: expected component.variable=value")
-        k, v = it.split("=", 1)
-        try:
-            val = int(v)
-        except ValueError:
-            val = float(v)
-        out[k.strip()] = val
-    return out
-
-
 def cmd_simulate(args) -> int:
     from orchestrator.cosim import assembly as asm
     from orchestrator.cosim import master, record
@@ -95,7 +64,7 @@ def cmd_simulate(args) -> int:
         a = apply_swaps(a, args.position, args.attitude)
         params = parse_sets(args.set)
     except (ValueError, OSError, asm.AssemblyError) as e:
-        return _err(str(e))
+        return usage_error(str(e))
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "simulate")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -107,7 +76,7 @@ def cmd_simulate(args) -> int:
         failed = e
         rec = e.result
     except asm.AssemblyError as e:
-        return _err(str(e))
+        return usage_error(str(e))
     wall = time.perf_counter() - t0
     record.write_csv(rec, out / "result.csv")
     info = {"assembly": str(args.assembly), "wall_time_s": wall, "ordering": args.ordering,
@@ -121,19 +90,6 @@ def cmd_simulate(args) -> int:
     if "rms_ex" in m:
         print(f"RMS e_x {m['rms_ex']:.5f}  e_y {m['rms_ey']:.5f}  e_z {m['rms_ez']:.5f} m")
     return 0
-
-
-def add_run_arguments(p, set_help: str) -> None:
-    """The options every verb that runs or writes an assembly shares."""
-    p.add_argument("--t-end", type=float, default=None, help="end time, s (default: assembly)")
-    p.add_argument("--dt", type=float, default=None, help="communication step, s")
-    p.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
-    p.add_argument("--position", choices=sorted(POSITION_FMUS), default=None,
-                   help="swap the position controller")
-    p.add_argument("--attitude", choices=sorted(ATTITUDE_FMUS), default=None,
-                   help="swap the attitude controller")
-    p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help=set_help)
-    p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
 
 
 def make_parser() -> argparse.ArgumentParser:

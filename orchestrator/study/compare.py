@@ -910,7 +910,7 @@ def _write_report(out: Path, s: dict) -> None:
 
 
 def _cmd(args) -> int:
-    from orchestrator.cli import new_out_dir
+    from orchestrator.study.verbs import new_out_dir
 
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "compare")
     try:

@@ -14,9 +14,9 @@ from orchestrator.study.common import PAPER_ASSEMBLY
 
 def cmd_export_ssp(args) -> int:
     """Write the assembly, with the flags' swaps and overrides applied, as an SSP."""
-    from orchestrator.cli import apply_swaps, parse_sets
     from orchestrator.cosim import assembly as asm
     from orchestrator.cosim.ssp import write_ssp
+    from orchestrator.study.verbs import apply_swaps, parse_sets
 
     try:
         a = asm.load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
@@ -47,7 +47,9 @@ def register(subparsers) -> None:
     p.add_argument("--assembly", default=str(PAPER_ASSEMBLY),
                    help="assembly TOML or SSP (default: assemblies/paper.toml)")
     p.add_argument("--out", required=True, help="the .ssp file to write")
-    from orchestrator.cli import add_run_arguments  # the CLI is loaded: it is registering this verb
+    from orchestrator.study.verbs import (
+        add_run_arguments,  # the CLI is loaded: it is registering this verb
+    )
 
     add_run_arguments(p, set_help="bind a parameter (repeatable)")
     p.set_defaults(func=cmd_export_ssp)

@@ -953,7 +953,7 @@ def command_line(options: IdentifyOptions, update_defaults: bool = False,
 def cmd_identify(args) -> int:
     import sys
 
-    from orchestrator.cli import _err, new_out_dir
+    from orchestrator.study.verbs import new_out_dir, usage_error
 
     try:
         options = IdentifyOptions(
@@ -961,9 +961,9 @@ def cmd_identify(args) -> int:
             assembly=args.assembly, fmu_dir=args.fmu_dir,
         )
     except ValueError as e:
-        return _err(str(e))
+        return usage_error(str(e))
     if args.defaults_file is not None and not args.update_defaults:
-        return _err("--defaults-file is the file --update-defaults rewrites: "
+        return usage_error("--defaults-file is the file --update-defaults rewrites: "
                     "give --update-defaults too")
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "identify")
     command = command_line(options, args.update_defaults, args.defaults_file)
@@ -972,7 +972,7 @@ def cmd_identify(args) -> int:
     except IdentificationError as e:
         write_partial(e.iterations, out, command, str(e))
         print(f"wrote {out}/iterations.json ({len(e.iterations)} experiment(s))")
-        return _err(str(e))
+        return usage_error(str(e))
     s = write_outputs(result, out, command)
     ph = s["physics"]
     print(f"wrote {out}/identify.md, identified.json, iterations.json, iterations.png")
@@ -985,7 +985,7 @@ def cmd_identify(args) -> int:
     if args.update_defaults:
         if not result.converged:
             target = DEFAULTS_FILE if args.defaults_file is None else Path(args.defaults_file)
-            return _err(f"--update-defaults: not converged (last relative change "
+            return usage_error(f"--update-defaults: not converged (last relative change "
                         f"{result.final.change:.3e} > eps {options.eps:g}); {target} is "
                         "unchanged")
         path = update_defaults(result.F1, result.G, source_line(result, command),

@@ -181,12 +181,12 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None
 
 
 def _cmd(args) -> int:
-    from orchestrator.cli import _err, new_out_dir
+    from orchestrator.study.verbs import new_out_dir, usage_error
 
     if args.t_end is not None and not args.t_end > 0:
-        return _err(f"--t-end {args.t_end:g}: must be > 0 s")
+        return usage_error(f"--t-end {args.t_end:g}: must be > 0 s")
     if args.seeds < 1 or (args.refly is not None and args.refly < 1):
-        return _err("--seeds and --refly must be >= 1")
+        return usage_error("--seeds and --refly must be >= 1")
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "reproduce")
     failed = reproduce(out, full=args.full, seeds=args.seeds, t_end=args.t_end,
                        refly=args.refly)

@@ -924,7 +924,7 @@ def _options_from_args(args) -> SarsaOptions:
 
 
 def _settings_from_args(args) -> dict:
-    from orchestrator.cli import parse_sets
+    from orchestrator.study.verbs import parse_sets
 
     return {
         "assembly": str(Path(args.assembly).resolve()),
@@ -1103,16 +1103,16 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
 
 
 def cmd_tune(args) -> int:
-    from orchestrator.cli import REPO as _REPO
-    from orchestrator.cli import _err, new_out_dir
+    from orchestrator.study.common import REPO as _REPO
+    from orchestrator.study.verbs import new_out_dir, usage_error
 
     try:
         options = _options_from_args(args)
         settings = _settings_from_args(args)
     except (ValueError, OSError) as e:
-        return _err(str(e))
+        return usage_error(str(e))
     if args.resume and not args.out:
-        return _err("--resume needs --out (the folder of the run to continue)")
+        return usage_error("--resume needs --out (the folder of the run to continue)")
     out = Path(args.out) if args.out else new_out_dir(_REPO / "results", "tune")
     if args.resume and (out / "config.json").exists():
         # the stored run's options stand; a larger --episodes extends it
@@ -1121,9 +1121,9 @@ def cmd_tune(args) -> int:
         given = {k: getattr(args, k) for k in _OPTION_FLAGS if getattr(args, k) is not None}
         clash = [k for k, v in given.items() if k != "episodes" and getattr(stored_opts, k) != v]
         if clash:
-            return _err(f"--resume: {', '.join(clash)} differ from the stored run in {out}")
+            return usage_error(f"--resume: {', '.join(clash)} differ from the stored run in {out}")
         if args.episodes is not None and args.episodes < stored_opts.episodes:
-            return _err(f"--resume: --episodes {args.episodes} is below the stored run's "
+            return usage_error(f"--resume: --episodes {args.episodes} is below the stored run's "
                         f"{stored_opts.episodes}")
         options = replace(stored_opts, episodes=args.episodes or stored_opts.episodes)
         settings = stored["settings"]
@@ -1132,7 +1132,7 @@ def cmd_tune(args) -> int:
     try:
         if args.refly_only:
             if args.resume or args.update_defaults:
-                return _err("--refly-only learns nothing: it takes neither --resume nor "
+                return usage_error("--refly-only learns nothing: it takes neither --resume nor "
                             "--update-defaults")
             committed = json.loads(TUNED_PATH.read_text(encoding="utf-8"))
             s = refly_only(out, options, settings, committed, workers=args.workers)
@@ -1140,7 +1140,7 @@ def cmd_tune(args) -> int:
             s = tune(out, options, settings, workers=args.workers, resume=args.resume,
                      update_defaults=args.update_defaults)
     except (ValueError, RuntimeError, OSError) as e:
-        return _err(str(e))
+        return usage_error(str(e))
     print(f"wrote {out}/tune.md, tuned.json, summary.json, learning_curve.png, fig8_mae.png")
     print("tuned " + ", ".join(f"{k} {v:g}" for k, v in s["tuned"]["gains"].items()))
     for c in CHANNELS:

@@ -616,7 +616,7 @@ def _plot_convergence(out: Path, grid: dict, nm: dict) -> None:
 
 
 def _cmd(args) -> int:
-    from orchestrator.cli import new_out_dir
+    from orchestrator.study.verbs import new_out_dir
 
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "tune-baselines")
     try:
