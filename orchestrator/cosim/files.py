@@ -38,8 +38,30 @@ def atomic_write(path: str | os.PathLike, data: bytes | str) -> Path:
     return atomic_write_with(path, lambda h: h.write(raw))
 
 
+def json_default(obj):
+    """``json.dumps(default=...)`` for numpy values: scalars as Python numbers, arrays as lists.
+
+    The one JSON encoder of the project's numpy results (``metrics.json``, summaries).
+    """
+    if hasattr(obj, "tolist"):  # numpy scalar or array
+        return obj.tolist()
+    if isinstance(obj, os.PathLike):
+        return os.fspath(obj)
+    raise TypeError(f"{type(obj).__name__} is not JSON serialisable")
+
+
 def atomic_write_json(path: str | os.PathLike, obj, **kw) -> Path:
-    """JSON (indent 2, sorted keys unless told otherwise, trailing newline), atomically."""
+    """JSON (indent 2, sorted keys unless told otherwise, trailing newline), atomically.
+
+    numpy values are written as Python numbers and lists (:func:`json_default`)."""
     kw.setdefault("indent", 2)
     kw.setdefault("sort_keys", True)
+    kw.setdefault("default", json_default)
     return atomic_write(path, json.dumps(obj, **kw) + "\n")
+
+
+def atomic_save_figure(fig, path: str | os.PathLike, dpi: int = 110) -> Path:
+    """Save a matplotlib figure atomically (format from the suffix, e.g. ``.png``)."""
+    path = Path(path)
+    fmt = path.suffix.lstrip(".") or "png"
+    return atomic_write_with(path, lambda h: fig.savefig(h, format=fmt, dpi=dpi))
