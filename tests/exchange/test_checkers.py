@@ -15,6 +15,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.slow  # a cross-tool check (fmutool)
+
 pytest.importorskip("fmu_manipulation_toolbox")
 
 FMUTOOL = [sys.executable, "-c", "import sys; from fmu_manipulation_toolbox.cli.fmutool "

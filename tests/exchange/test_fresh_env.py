@@ -26,6 +26,8 @@ import pytest
 
 from orchestrator.study import regress
 
+pytestmark = pytest.mark.slow  # builds a fresh venv with pip
+
 REPO = Path(__file__).resolve().parents[2]
 DRIVER = REPO / "tests" / "fmu" / "fmu_driver.py"
 N_STEPS = 500
