@@ -14,7 +14,7 @@ import importlib
 import statistics
 import timeit
 
-from orchestrator.fmubuild.build import FMUS
+from orchestrator.fmubuild.catalogue import FMUS
 
 H = 1e-3
 # representative inputs near the paper's circle (position laws: reference + vehicle)

@@ -27,39 +27,11 @@ import tempfile
 import uuid
 import xml.etree.ElementTree as ET
 import zipfile
-from dataclasses import dataclass
 from pathlib import Path
 
 from fmu_base import bundle
 from fmu_base.ports import expand
-
-
-@dataclass(frozen=True)
-class FmuSpec:
-    """Where an FMU's script lives: ``package.module`` and the class name."""
-
-    name: str
-    module: str
-
-    @property
-    def package(self) -> str:
-        return self.module.split(".")[0]
-
-    @property
-    def script_name(self) -> str:
-        return self.module.split(".")[-1]
-
-
-FMUS = (
-    FmuSpec("QuadrotorPlant", "plant_fmu.quadrotor_plant"),
-    FmuSpec("Trajectory", "plant_fmu.trajectory_fmu"),
-    FmuSpec("PositionASMC", "controller_fmu.position_asmc"),
-    FmuSpec("AttitudeMFISMC", "controller_fmu.attitude_mfismc"),
-    FmuSpec("PositionPID", "controller_fmu.position_pid"),
-    FmuSpec("PositionBS", "controller_fmu.position_bs"),
-    FmuSpec("PositionSMC", "controller_fmu.position_smc"),
-    FmuSpec("AttitudePID", "controller_fmu.attitude_pid"),
-)
+from orchestrator.fmubuild.catalogue import FMUS, FmuSpec
 
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "10", "stepSize": "0.001"}

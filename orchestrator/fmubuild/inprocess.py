@@ -2,12 +2,12 @@
 
 A reference for the FMU assembly: it reads the same assembly file (connections,
 parameters, order), instantiates each FMU's Python slave class directly (no
-pythonfmu C layer, no ctypes), and steps them with the master's timing (SPEC §7).
+pythonfmu C layer, no ctypes), and steps them with the master's timing (docs/timing.md).
 The record has the master's layout, so the two can be compared value for value:
 `tests/loops/test_inprocess.py` checks they are identical, and
 `bench/bench_inprocess.py` measures what the FMI boundary costs.
 
-Only FMUs built by this project (``orchestrator.fmubuild.build.FMUS``) can run here.
+Only FMUs built by this project (``orchestrator.fmubuild.catalogue.FMUS``) can run here.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import importlib
 import numpy as np
 
 from orchestrator.cosim.master import RunOptions, prepare, record_dtype
-from orchestrator.fmubuild.build import FMUS
+from orchestrator.fmubuild.catalogue import FMUS
 
 _CLASSES = {s.name: s for s in FMUS}
 

@@ -1,9 +1,12 @@
 """What every experiment needs: a flight as one call, and independent flights in parallel.
 
 A flight is one master run of an assembly with overrides. Independent flights run
-in separate processes (SPEC §10: pythonfmu FMUs in threads are serialised by the
-GIL), one co-simulation per process at a time; results come back in job order, so
-a parallel study gives the same numbers as a serial one.
+in separate processes (docs/tools.md, Parallel runs: pythonfmu FMUs in threads are
+serialised by the GIL), one co-simulation per process at a time; results come back in
+job order, so a parallel study gives the same numbers as a serial one.
+
+The FMUs a role swaps in (:data:`POSITION_FMUS`, :data:`ATTITUDE_FMUS`) come from the
+catalogue, :mod:`orchestrator.fmubuild.catalogue`.
 """
 
 from __future__ import annotations
@@ -15,18 +18,12 @@ from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from orchestrator.fmubuild.catalogue import ATTITUDE_FMUS, POSITION_FMUS
+
 REPO = Path(__file__).resolve().parents[2]
 ASSEMBLIES = REPO / "assemblies"
 PAPER_ASSEMBLY = ASSEMBLIES / "paper.toml"
 FMU_DIR = REPO / "fmus"
-
-POSITION_FMUS = {
-    "asmc": "PositionASMC.fmu",
-    "pid": "PositionPID.fmu",
-    "bs": "PositionBS.fmu",
-    "smc": "PositionSMC.fmu",
-}
-ATTITUDE_FMUS = {"mfismc": "AttitudeMFISMC.fmu", "pid": "AttitudePID.fmu"}
 
 
 @dataclass(frozen=True)

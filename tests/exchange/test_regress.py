@@ -1,7 +1,7 @@
 """Per-FMU regression: each FMU alone through fmpy.simulate_fmu against its reference.
 
-Each FMU runs in its own process (``python -I orchestrator/study/regress.py``, which
-imports only numpy and fmpy), as a user of another tool would run it; see the module
+Each FMU runs in its own process (``python -I orchestrator/study/regress/worker.py``,
+which imports only numpy and fmpy), as a user of another tool would run it; see the module
 docstring of :mod:`orchestrator.study.regress` for how fmpy feeds the inputs.
 When an FMU's behaviour changes on purpose, ``quadfmu regress --update`` regenerates the
 references (and the last test here checks that it reproduces the stored files exactly).
