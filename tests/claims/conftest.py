@@ -11,6 +11,7 @@ pytest.mark.slow]`` (the claims fly the README's real scenarios).
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 from decimal import ROUND_HALF_EVEN, ROUND_HALF_UP, Decimal
@@ -34,8 +35,20 @@ def rounds_to(measured: float, stated: str) -> bool:
     return any(m.quantize(quantum, rounding=r) == d for r in (ROUND_HALF_UP, ROUND_HALF_EVEN))
 
 
+def in_readme(stated: str) -> bool:
+    """True when the figure appears in README.md as a number of its own (a leading minus
+    may be written as U+2212)."""
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    forms = {stated, stated.replace("-", "\u2212", 1) if stated.startswith("-") else stated}
+    return any(re.search(rf"(?<![\d.]){re.escape(f)}(?![\d])", text) for f in forms)
+
+
 def assert_rounds_to(measured: float, stated: str, what: str) -> None:
-    """Assert :func:`rounds_to`, naming the README figure in the message."""
+    """Assert :func:`rounds_to`, naming the README figure in the message.
+
+    The stated figure must also be in README.md: a claim test holds what the README says,
+    so editing a figure there without its test (or the reverse) fails here."""
+    assert in_readme(stated), f"{what} = {stated} is held here but README.md does not state it"
     assert rounds_to(measured, stated), (
         f"README states {what} = {stated}; measured {measured!r}"
     )

@@ -14,3 +14,12 @@ def test_rounds_to_reads_the_stated_digits():
     assert not rounds_to(0.005396, "0.00539") and not rounds_to(0.00538, "0.00539")
     assert rounds_to(2.8049e-3, "2.80e-3") and not rounds_to(2.81e-3, "2.80e-3")
     assert rounds_to(-3.46, "-3.5") and rounds_to(54, "54") and not rounds_to(55, "54")
+
+
+def test_a_held_figure_must_be_in_the_readme():
+    from .conftest import assert_rounds_to, in_readme
+
+    assert in_readme("0.00539") and in_readme("2.80e-3")
+    assert not in_readme("0.00538") and not in_readme("0.0053")  # no figure of its own
+    with pytest.raises(AssertionError, match="README.md does not state it"):
+        assert_rounds_to(0.00538, "0.00538", "a figure nobody wrote")
