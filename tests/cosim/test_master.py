@@ -1,4 +1,4 @@
-"""The master's timing, record, errors and speed-relevant behaviour (SPEC §7).
+"""The master's timing, record, errors and speed-relevant behaviour (docs/timing.md).
 
 Small pythonfmu FMUs with known answers (``fmu_src/``; they import no quadfmu package,
 so they run in the pytest process):

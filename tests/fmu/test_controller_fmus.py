@@ -93,7 +93,7 @@ def test_controller_fmu_equals_law(built_fmus, tmp_path, name, case):
 
 
 def test_ports_of_each_role_agree():
-    """Every FMU of a role keeps the role's ports (SPEC §9): swap by file name alone."""
+    """Every FMU of a role keeps the role's ports (docs/ports.md): swap by file name alone."""
     for group in (POSITION, ATTITUDE):
         ports = {n: ([v.name for v in slave_class(n).INPUTS],
                      [v.name for v in slave_class(n).OUTPUTS]) for n in group}

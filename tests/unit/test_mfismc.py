@@ -1,4 +1,4 @@
-"""MFISMC attitude law, eq. (33), and its tracking differentiator (SPEC §5, §7, §9)."""
+"""MFISMC attitude law, eq. (33), and its tracking differentiator (docs/controllers.md, MFISMC attitude controller; docs/timing.md, Step semantics; docs/ports.md)."""
 
 from __future__ import annotations
 

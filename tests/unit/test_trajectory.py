@@ -1,4 +1,4 @@
-"""Unit tests of the reference trajectories (SPEC §3): pure Python, no FMI."""
+"""Unit tests of the reference trajectories (docs/trajectories.md): pure Python, no FMI."""
 
 from __future__ import annotations
 

@@ -1,7 +1,7 @@
 """Test "controller" for the master's tests.
 
 After doStep(t_k) its outputs are commands computed from the inputs it was given (values
-at t_k) and held on [t_k, t_{k+1}) (SPEC §7: interval outputs): ``y = k * u`` and
+at t_k) and held on [t_k, t_{k+1}) (docs/timing.md, Interval and instant outputs): ``y = k * u`` and
 ``z = v``. After initialisation both equal the parameter ``y0`` (the t0 command).
 ``n_steps`` (not an interval output) counts doSteps: the value at t_{k+1}.
 """
