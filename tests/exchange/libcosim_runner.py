@@ -1,6 +1,7 @@
 """Run an SSP archive in libcosim (libcosimpy) and save chosen outputs after every step.
 
-Run as a subprocess that never imports a quadfmu package (docs/tools.md, Shared interpreter: libcosim loads the
+Run as a subprocess that never imports a quadfmu package (docs/tools.md, Shared
+interpreter: libcosim loads the
 pythonfmu FMUs into this Python process, and a process that imported the package would
 make them use that copy)::
 

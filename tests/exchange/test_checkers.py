@@ -1,7 +1,8 @@
 """Every FMU passes fmu-manipulation-toolbox's checker (``fmutool -input X.fmu -check``).
 
 fmpy's validator is run on every FMU in tests/fmu/test_build.py. fmutool is more lenient
-(docs/tools.md, Other tools) but checks FMI-2 semantics fmpy does not; a deliberately broken FMU shows that
+(docs/tools.md, Other tools) but checks FMI-2 semantics fmpy does not; a deliberately
+broken FMU shows that
 the check is not vacuous.
 """
 

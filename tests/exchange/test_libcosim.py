@@ -1,6 +1,7 @@
 """Cross-tool check: our SSP run by libcosim agrees with our master's Jacobi run.
 
-libcosim's fixed-step algorithm is Jacobi (docs/tools.md, libcosimpy 0.0.6), so the reference is our master with
+libcosim's fixed-step algorithm is Jacobi (docs/tools.md, libcosimpy 0.0.6), so the
+reference is our master with
 ``ordering="jacobi"`` at the same step. Every FMU has non-default parameters bound in the
 SSP (Real and Integer), and the test first shows that each of them changes the plant's
 trajectory, so a binding libcosim ignored (it only logs a warning) would fail the

@@ -1,4 +1,5 @@
-"""QuadrotorPlant and Trajectory FMUs alone, through fmpy, in a subprocess (docs/tools.md, Shared interpreter).
+"""QuadrotorPlant and Trajectory FMUs alone, through fmpy, in a subprocess
+(docs/tools.md, Shared interpreter).
 
 Inputs go in, outputs are compared with the pure-Python law run in this
 process on the same inputs (the subprocess never imports quadfmu, so the FMU

@@ -1,4 +1,5 @@
-"""Adaptive constrained SMC position law (docs/controllers.md, Proposed position controller; docs/timing.md, Step semantics; docs/ports.md), pure Python."""
+"""Adaptive constrained SMC position law, pure Python (docs/controllers.md, Proposed
+position controller; docs/timing.md, Step semantics; docs/ports.md)."""
 
 from __future__ import annotations
 
@@ -77,12 +78,13 @@ def test_command_hand_computed():
     az = -0.1 + 3 * 0.2 + 20.5 * math.tanh(1 * -0.1) - 0.01
     u1 = 1.5 * np.array([ax, ay, az + G])
     assert_allclose(T, np.linalg.norm(u1), rtol=1e-14, atol=0)
-    # the thrust direction R(phid, thetad, psid) e_z is u1 / |u1| (ZYX angles, docs/model.md, Euler angles and rotation matrix)
+    # the thrust direction R(phid, thetad, psid) e_z is u1 / |u1|
+    # (ZYX angles, docs/model.md, Euler angles and rotation matrix)
     Rm = Rotation.from_euler("ZYX", [0.3, thetad, phid]).as_matrix()
     assert_allclose(Rm[:, 2], u1 / np.linalg.norm(u1), rtol=0, atol=1e-14)
 
 
-# -- thrust and angles (sign convention of docs/controllers.md, Thrust and angle extraction) --------------------------------------
+# -- thrust and angles (sign convention: docs/controllers.md, Thrust and angle extraction) --
 def test_hover_gives_weight_and_level_attitude():
     law = ASMCLaw(ASMCParams(preset=1))
     T, phid, thetad, *_ = law.step(0.0, 1e-3, inputs(xd=(1, 2, 3), x=(1, 2, 3)))
@@ -158,7 +160,8 @@ def test_active_preset_learns_a_constant_offset():
 
 
 def test_paper_preset_is_inert_on_the_circle_and_active_is_not():
-    """docs/controllers.md, Presets: sum Phi along the circle ~ 3e-4 (median over seeds) for the paper preset."""
+    """docs/controllers.md, Presets: sum Phi along the circle ~ 3e-4 (median over seeds)
+    for the paper preset."""
     ts = np.linspace(0.0, 40.0, 41)
     U = [circle(t) for t in ts]
     mean_sum = {0: [], 1: []}

@@ -44,7 +44,8 @@ def pos_inputs(ref=(0.0,) * 12, pos=(0.0,) * 3, vel=(0.0,) * 3):
 
 
 def expected_command(a, psid, m_nom=M_NOM, g=G, tilt_max=0.5):
-    """The extraction of docs/controllers.md (Thrust and angle extraction) written out independently of the code under test."""
+    """The extraction of docs/controllers.md (Thrust and angle extraction), written out
+    independently of the code under test."""
     u1 = np.array([m_nom * a[0], m_nom * a[1], m_nom * (a[2] + g)])
     T = max(np.linalg.norm(u1), 0.1 * m_nom * g)
     s, c = math.sin(psid), math.cos(psid)

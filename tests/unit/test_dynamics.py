@@ -58,7 +58,8 @@ def test_rotation_matches_scipy_and_is_orthonormal():
 
 
 def test_derivatives_match_matrix_reference():
-    """The inlined right-hand side against a plain numpy transcription of docs/model.md, Plant dynamics."""
+    """The inlined right-hand side against a plain numpy transcription of docs/model.md,
+    Plant dynamics."""
     p = PlantParams(Dx=0.02, Dy=0.03, Dz=0.04, d2x=0.1, d2y=-0.2, d2z=0.3)
     rng = np.random.default_rng(2)
     for _ in range(20):

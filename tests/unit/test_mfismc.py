@@ -1,4 +1,5 @@
-"""MFISMC attitude law, eq. (33), and its tracking differentiator (docs/controllers.md, MFISMC attitude controller; docs/timing.md, Step semantics; docs/ports.md)."""
+"""MFISMC attitude law, eq. (33), and its tracking differentiator (docs/controllers.md,
+MFISMC attitude controller; docs/timing.md, Step semantics; docs/ports.md)."""
 
 from __future__ import annotations
 

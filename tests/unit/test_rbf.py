@@ -1,4 +1,5 @@
-"""Gaussian RBF network and the adaptation of eqs. (22)-(24) (docs/controllers.md, Adaptation laws)."""
+"""Gaussian RBF network and the adaptation of eqs. (22)-(24)
+(docs/controllers.md, Adaptation laws)."""
 
 from __future__ import annotations
 
