@@ -2,7 +2,8 @@
 
 ``y`` starts at ``y0`` and grows by ``rate`` per doStep, so after doStep(t_k) it is
 ``y0 + (k + 1) * rate``: the value at t_{k+1} (docs/timing.md, Step semantics: a
-trajectory's outputs after the step are values at t_{k+1}). ``t_last`` and ``dt_last`` echo the arguments of the
+trajectory's outputs after the step are values at t_{k+1}). ``t_last`` and ``dt_last``
+echo the arguments of the
 last doStep, ``n_steps`` counts them (``count`` too, as an Integer output, which the master may not
 connect to a Real input). With ``fail_at >= 0`` the step whose
 communication point reaches ``fail_at`` fails: ``fail_mode`` 0 returns False
