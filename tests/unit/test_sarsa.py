@@ -1,4 +1,4 @@
-"""SARSA tuning, the parts that need no FMI (SPEC §5; orchestrator/study/sarsa.py)."""
+"""SARSA tuning, the parts that need no FMI (SPEC §5; orchestrator/study/sarsa/)."""
 
 from __future__ import annotations
 

@@ -1,0 +1,196 @@
+"""A whole tuning run: the original flight, the agents, the final choice and the
+noise-on re-flights; also the re-flight of a given set without learning."""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from orchestrator.study.common import REPO, log, parallel_map
+from orchestrator.study.sarsa.flight import (
+    AgentJob,
+    _agent_job,
+    _learning_flight_job,
+    _refly_job,
+    make_env,
+    original_gains,
+    reduction,
+    refly_seeds,
+    summarise_spread,
+)
+from orchestrator.study.sarsa.learn import episode_seed, final_choice
+from orchestrator.study.sarsa.options import (
+    CHANNELS,
+    PAPER_REDUCTION,
+    TUNED_PATH,
+    SarsaOptions,
+    gain_names,
+)
+from orchestrator.study.sarsa.report import plot_fig8, plot_learning, write_report
+from orchestrator.study.sarsa.state import (
+    Baseline,
+    atomic_write_json,
+    channel_sums,
+    load_agent,
+    total,
+)
+
+
+def evaluate(out: Path, env, baseline: Baseline, chosen: Mapping, chosen_from: str,
+             options: SarsaOptions, settings: Mapping, logs: Sequence, workers: int) -> dict:
+    """Re-fly the original and the chosen set with noise on; the summary and figures.
+
+    Shared by a tuning run and by ``--refly-only`` (``logs`` empty: no learning).
+    """
+    tuned = {k: float(chosen["gains"][k]) for k in gain_names()}
+    cands = [e for lg in logs for e in lg]
+    seeds = refly_seeds(options.seed, settings["refly"])
+    items = [(env, g, s) for g in (baseline.gains, tuned) for s in seeds]
+    log(f"tune: re-flying the original and the tuned set with noise on, seeds {seeds}")
+    runs = parallel_map(_refly_job, items, workers=workers) if items else []
+    n = len(seeds)
+    nb, na = runs[:n], runs[n:]
+    paired = {}
+    ok = [(x, y) for x, y in zip(nb, na, strict=True)
+          if not isinstance(x, str) and not isinstance(y, str)]
+    if ok:
+        for c in CHANNELS:
+            ch = np.array([reduction(channel_sums(x)[c], channel_sums(y)[c]) for x, y in ok])
+            paired[c] = {"mean": float(ch.mean()),
+                         "sd": float(ch.std(ddof=1)) if ch.size > 1 else 0.0}
+    s_after = channel_sums(chosen["mae"])
+    summary = {
+        "assembly": settings["assembly"], "t1": settings["t1"],
+        "learn_noise": settings["learn_noise"], "options": options.to_json(),
+        "episodes": options.episodes, "flights": sum(len(lg) for lg in logs) + 1,
+        "failed_flights": sum(1 for e in cands if e["failed"]),
+        "chosen_from": chosen_from,
+        "original": {"gains": dict(baseline.gains), "mae": dict(baseline.mae), "S": baseline.S},
+        "tuned": {"gains": tuned, "mae": dict(chosen["mae"]), "S": s_after},
+        "reduction": {c: reduction(baseline.S[c], s_after[c]) for c in CHANNELS},
+        "paper_reduction": PAPER_REDUCTION,
+        "noise": {"noise_std": settings["noise_std"], "noise_std_rate": settings["noise_std_rate"],
+                  "seeds": seeds, "original": summarise_spread(nb), "tuned": summarise_spread(na),
+                  "paired_change": paired, "runs_original": nb, "runs_tuned": na},
+    }
+    if logs:
+        plot_learning(logs, baseline, out / "learning_curve.png")
+    plot_fig8(baseline.mae, chosen["mae"], summary["noise"]["original"],
+              summary["noise"]["tuned"], out / "fig8_mae.png")
+    return summary
+
+
+def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mapping,
+               workers: int | None = None) -> dict:
+    """No learning: fly the original and a given tuned set (the committed copy by default)
+    noise off, then re-fly both with noise on; same report as a tuning run."""
+    from orchestrator.study.common import default_workers
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    env = make_env(settings)
+    gains = original_gains(env.flight, env.attitude)
+    seed = episode_seed(options.seed, 0)
+    runs = parallel_map(_learning_flight_job, [(env, gains, seed), (env, dict(tuned), seed)],
+                        workers=workers or default_workers())
+    for name, r in zip(("original", "tuned"), runs, strict=True):
+        if isinstance(r, str):
+            raise RuntimeError(f"the {name} parameters do not fly: {r}")
+    baseline = Baseline(gains=gains, mae=runs[0])
+    chosen = {"gains": dict(tuned), "mae": runs[1], "S": channel_sums(runs[1])}
+    summary = evaluate(out, env, baseline, chosen, "the committed tuned gains "
+                       f"({TUNED_PATH.relative_to(REPO)}), re-flown", replace(options, episodes=0),
+                       settings, [], workers or default_workers())
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    atomic_write_json(out / "summary.json", summary)
+    atomic_write_json(out / "tuned.json", dict(tuned))
+    write_report(out, summary)
+    return summary
+
+
+def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | None = None,
+         resume: bool = False, update_defaults: bool = False) -> dict:
+    """The whole tuning run (also used by the tests); returns the summary dict.
+
+    Parameters
+    ----------
+    out : Path
+        Run folder (created); holds config, baseline, agents' states and results.
+    options : SarsaOptions
+    settings : Mapping
+        Assembly, FMU folder, T1, base overrides, noise and re-flight settings (see
+        :func:`_settings_from_args`).
+    workers : int, optional
+        Processes (default: one per agent, at most the CPU count).
+    resume : bool
+        Continue the run stored in ``out`` (its config must match).
+    update_defaults : bool
+        Also write the committed :data:`TUNED_PATH`.
+    """
+    from orchestrator.study.common import default_workers
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    cfg_path = out / "config.json"
+    config = {"options": options.to_json(), "settings": dict(settings)}
+    if resume:
+        if not cfg_path.exists():
+            raise ValueError(f"--resume: no config.json in {out}")
+        stored = json.loads(cfg_path.read_text(encoding="utf-8"))
+        if stored != json.loads(json.dumps(config)):
+            raise ValueError(f"--resume: the options differ from the run stored in {out}: "
+                             "pass the same options (a larger --episodes is allowed)")
+    else:
+        if cfg_path.exists():
+            raise ValueError(f"{out} already holds a run: use --resume or another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_json(cfg_path, config)
+
+    env = make_env(settings)
+    base_path = out / "original.json"
+    if base_path.exists():
+        baseline = Baseline.from_json(json.loads(base_path.read_text(encoding="utf-8")))
+    else:
+        gains = original_gains(env.flight, env.attitude)
+        log(f"tune: flying the original parameters {gains}")
+        res = env(gains, episode_seed(options.seed, 0))
+        if isinstance(res, str):
+            raise RuntimeError(f"the original parameters do not fly: {res}")
+        baseline = Baseline(gains=gains, mae=res)
+        atomic_write_json(base_path, baseline.to_json())
+    log("tune: original S = " + ", ".join(f"{c} {baseline.S[c]:.4f}" for c in CHANNELS)
+        + f" (total {total(baseline.S):.4f})")
+
+    workers = min(options.agents, default_workers()) if workers is None else workers
+    jobs = [AgentJob(str(out), options, baseline, i, env) for i in range(options.agents)]
+    parallel_map(_agent_job, jobs, workers=workers)
+    states = [load_agent(out, i) for i in range(options.agents)]
+    logs = [st.log for st in states]
+
+    orig = {"gains": dict(baseline.gains), "S": baseline.S, "mae": dict(baseline.mae)}
+    cands = [e for lg in logs for e in lg]
+    chosen = final_choice(orig, cands)
+    if chosen is orig:
+        chosen_from = "the original parameters (no evaluated set beat them in every channel)"
+    else:
+        chosen_from = f"agent {chosen['agent']}, episode {chosen['episode']}"
+    tuned = {k: float(chosen["gains"][k]) for k in gain_names()}
+    atomic_write_json(out / "tuned.json", tuned)
+    atomic_write_json(out / "best.json", {"chosen_from": chosen_from, "gains": tuned,
+                                          "S": chosen["S"], "mae": chosen["mae"]})
+
+    summary = evaluate(out, env, baseline, chosen, chosen_from, options, settings, logs, workers)
+    summary["resumed"] = bool(resume)
+    if update_defaults:
+        atomic_write_json(TUNED_PATH, tuned)
+        summary["updated_defaults"] = str(TUNED_PATH.relative_to(REPO))
+    summary["wall_time_s"] = time.perf_counter() - t_start
+    atomic_write_json(out / "summary.json", summary)
+    write_report(out, summary)
+    return summary
