@@ -7,12 +7,12 @@ from controller_fmu.laws.common import (
     AXES_ATT,
     AXES_RATE,
     axis_param_vars,
-    param_var,
     port_vars,
 )
+from fmu_base.ports import parameter_vars
 from fmu_base.slave import QuadSlave
 
-P = pid.AttitudePIDParams
+Params = pid.AttitudePIDParams
 
 
 class AttitudePID(QuadSlave):
@@ -25,21 +25,18 @@ class AttitudePID(QuadSlave):
     INPUTS = port_vars(ATTITUDE_INPUTS)
     OUTPUTS = port_vars(ATTITUDE_OUTPUTS, interval=True)
     PARAMETERS = (
-        *axis_param_vars(P, "kp3", "1/s", "angle-loop gain kp3 ({axis})", AXES_ATT),
-        *axis_param_vars(
-            P, "kp4", "N.m.s/rad", "rate-loop proportional gain kp4 ({axis})", AXES_RATE
-        ),
-        *axis_param_vars(
-            P, "kd4", "N.m.s2/rad", "rate-loop derivative gain kd4 ({axis})", AXES_RATE
-        ),
-        *axis_param_vars(P, "ki4", "N.m/rad", "rate-loop integral gain ki4 ({axis})", AXES_RATE),
-        param_var(
-            P, "deriv_N", "rad/s", "derivative filter coefficient N (0: raw backward difference)"
-        ),
-        param_var(
-            P, "rate_ff", "1", "1: add the body rates of [0, 0, dpsid] to the rate set-point"
-        ),
-    )
+        *axis_param_vars(Params, "kp3", "1/s", "angle-loop gain kp3 ({axis})", AXES_ATT),
+        *axis_param_vars(Params, "kp4", "N.m.s/rad", "rate-loop proportional gain kp4 ({axis})",
+                         AXES_RATE),
+        *axis_param_vars(Params, "kd4", "N.m.s2/rad", "rate-loop derivative gain kd4 ({axis})",
+                         AXES_RATE),
+        *axis_param_vars(Params, "ki4", "N.m/rad", "rate-loop integral gain ki4 ({axis})",
+                         AXES_RATE),
+        *parameter_vars(Params, (
+            ("deriv_N", "rad/s", "derivative filter coefficient N (0: raw backward difference)"),
+            ("rate_ff", "1", "1: add the body rates of [0, 0, dpsid] to the rate set-point"),
+        )),
+    )  # fmt: skip
 
     def make_law(self, params):
         return pid.make_attitude_law(params)

@@ -13,7 +13,7 @@ major) and the law receives them as one flat tuple.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from itertools import product
 
 
@@ -86,11 +86,31 @@ def expand(variables) -> list[tuple[str, Var, int]]:
     return out
 
 
-def R(name, unit, description, start=0.0, shape=(), interval=False):
-    """Shorthand for a Real variable."""
+def real_var(name, unit, description, start=0.0, shape=(), interval=False) -> Var:
+    """A Real variable (scalar, or an array with ``shape``); see :class:`Var`."""
     return Var(name, unit, description, start, "Real", shape, interval)
 
 
-def I(name, description, start=0, unit="1"):  # noqa: E743
-    """Shorthand for an Integer variable."""
+def integer_var(name, description, start=0, unit="1") -> Var:
+    """A scalar Integer variable; see :class:`Var`."""
     return Var(name, unit, description, start, "Integer", ())
+
+
+def parameter_var(cls, name, unit, description, shape=None) -> Var:
+    """The field ``name`` of the parameter dataclass ``cls`` as an FMU parameter.
+
+    The start value is the field's default, so no default is written twice; an ``int``
+    default makes an Integer, a ``float`` a Real, a tuple a Real array (of ``shape``,
+    default one dimension of the tuple's length).
+    """
+    default = {f.name: f.default for f in fields(cls)}[name]
+    if isinstance(default, tuple):
+        return real_var(name, unit, description, default, shape or (len(default),))
+    if isinstance(default, int) and not isinstance(default, bool):
+        return integer_var(name, description, default, unit)
+    return real_var(name, unit, description, float(default))
+
+
+def parameter_vars(cls, rows) -> tuple[Var, ...]:
+    """:func:`parameter_var` for each ``(name, unit, description)`` row, in order."""
+    return tuple(parameter_var(cls, *row) for row in rows)

@@ -26,12 +26,12 @@ contract of :mod:`fmu_base.slave`.
 from __future__ import annotations
 
 import math
-import numbers
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from math import cos, exp, sin, sqrt
 
 import numpy as np
 
+from fmu_base.params import Parameters, check_positive, invalid
 from fmu_base.slave import StepError
 
 #: Internal RK4 step bound used when ``n_substeps = 0`` (auto).
@@ -43,11 +43,9 @@ POSITION_LIMIT = 1e3
 
 STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
 
-_INTEGER_FIELDS = ("n_substeps", "seed")
-
 
 @dataclass(frozen=True)
-class PlantParams:
+class PlantParams(Parameters):
     """Plant parameters, SPEC §9 names; defaults are the paper's scenario (Table 1, §4).
 
     Parameters
@@ -138,35 +136,22 @@ class PlantParams:
     noise_std_rate: float = 0.0
     seed: int = 0
 
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in _INTEGER_FIELDS:
-                if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-                    _bad(f.name, v, "it must be an integer")
-                object.__setattr__(self, f.name, int(v))
-            else:
-                if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                    _bad(f.name, v, "it must be a real number")
-                v = float(v)
-                if not math.isfinite(v):
-                    _bad(f.name, v, "it must be finite")
-                object.__setattr__(self, f.name, v)
-        for n in ("m", "b", "k", "l", "Jx", "Jy", "Jz", "w_max"):
-            if getattr(self, n) <= 0.0:
-                _bad(n, getattr(self, n), "it must be finite and > 0")
-        for n in ("Dx", "Dy", "Dz", "g", "tau_motor", "noise_std", "noise_std_rate"):
-            if getattr(self, n) < 0.0:
-                _bad(n, getattr(self, n), "it must be finite and >= 0")
+    def validate(self):
+        """Signs and ranges (coercion and finiteness: :class:`fmu_base.params.Parameters`)."""
+        check_positive(self, "m", "b", "k", "l", "Jx", "Jy", "Jz", "w_max")
+        check_positive(
+            self, "Dx", "Dy", "Dz", "g", "tau_motor", "noise_std", "noise_std_rate",
+            allow_zero=True,
+        )  # fmt: skip
         if self.n_substeps < 0:
-            _bad("n_substeps", self.n_substeps, "it must be >= 0 (0 = auto)")
+            raise invalid("n_substeps", self.n_substeps, "it must be >= 0 (0 = auto)")
         if not 0 <= self.seed < 2**31:
-            _bad("seed", self.seed, "it must be an integer in [0, 2^31 - 1]")
+            raise invalid("seed", self.seed, "it must be an integer in [0, 2^31 - 1]")
         if abs(self.theta0) >= THETA_LIMIT:
-            _bad("theta0", self.theta0, f"|theta0| must be < {THETA_LIMIT} rad")
+            raise invalid("theta0", self.theta0, f"|theta0| must be < {THETA_LIMIT} rad")
         for n in ("x0", "y0", "z0"):
             if abs(getattr(self, n)) > POSITION_LIMIT:
-                _bad(n, getattr(self, n), f"|{n}| must be <= {POSITION_LIMIT:g} m")
+                raise invalid(n, getattr(self, n), f"|{n}| must be <= {POSITION_LIMIT:g} m")
 
     def initial_state(self) -> list[float]:
         """The 12-state vector at t0, in :data:`STATE_NAMES` order."""
@@ -179,10 +164,6 @@ class PlantParams:
     def hover_speed(self) -> float:
         """Rotor speed that carries the weight, ``sqrt(m g / (4 b))``, rad/s."""
         return sqrt(self.m * self.g / (4.0 * self.b))
-
-
-def _bad(name, value, rule):
-    raise ValueError(f"parameter {name}={value!r} is invalid: {rule}")
 
 
 # ---------------------------------------------------------------------------

@@ -30,15 +30,16 @@ The shape is chosen by the integer parameter ``shape``:
 from __future__ import annotations
 
 import math
-import numbers
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from math import cos, sin
+
+from fmu_base.params import Parameters, check_positive, invalid
 
 SHAPES = {0: "circle", 1: "figure-of-eight", 2: "upward spiral", 3: "hover", 4: "step"}
 
 
 @dataclass(frozen=True)
-class TrajectoryParams:
+class TrajectoryParams(Parameters):
     """Trajectory parameters; defaults give the paper's circle.
 
     Parameters
@@ -85,29 +86,12 @@ class TrajectoryParams:
     t_step: float = 1.0
     t_blend: float = 2.0
 
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name == "shape":
-                if isinstance(v, bool) or not isinstance(v, numbers.Integral) or v not in SHAPES:
-                    _bad("shape", v, f"it must be an integer in {sorted(SHAPES)} ({SHAPES})")
-                object.__setattr__(self, "shape", int(v))
-                continue
-            if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                _bad(f.name, v, "it must be a real number")
-            v = float(v)
-            if not math.isfinite(v):
-                _bad(f.name, v, "it must be finite")
-            object.__setattr__(self, f.name, v)
-        for n in ("period", "t_blend"):
-            if getattr(self, n) <= 0.0:
-                _bad(n, getattr(self, n), "it must be finite and > 0")
-        if self.radius < 0.0:
-            _bad("radius", self.radius, "it must be finite and >= 0")
-
-
-def _bad(name, value, rule):
-    raise ValueError(f"parameter {name}={value!r} is invalid: {rule}")
+    def validate(self):
+        """Shape, period, blend and radius (coercion: :class:`fmu_base.params.Parameters`)."""
+        if self.shape not in SHAPES:
+            raise invalid("shape", self.shape, f"it must be one of {sorted(SHAPES)} ({SHAPES})")
+        check_positive(self, "period", "t_blend")
+        check_positive(self, "radius", allow_zero=True)
 
 
 def quintic(tau: float):

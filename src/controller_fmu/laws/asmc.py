@@ -33,18 +33,23 @@ over h with the same inputs, and returns the command (held on [t, t + h)).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
+from operator import itemgetter
 
+from fmu_base.params import check_flag, check_positive, invalid, params_from
 from fmu_base.slave import StepError
 
 from .common import (
-    G_DEFAULT,
-    POSITION_INPUTS,
+    POS_V,
+    POS_X,
     POSITION_OUTPUTS,
-    check_finite,
-    check_positive,
+    REF_A,
+    REF_PSI,
+    REF_V,
+    REF_X,
+    NominalModel,
+    NominalPositionLaw,
     h_gate,
-    params_from,
     sat_l,
     sign,
     thrust_and_angles,
@@ -52,6 +57,9 @@ from .common import (
 from .rbf import PRESET_ACTIVE, PRESET_PAPER, PRESETS, RBFNet, draw_initial
 
 N_XBAR = 12
+#: xbar = [xd yd zd vxd vyd vzd x y z vx vy vz] picked from the inputs (one C call per step)
+_XBAR_FROM_INPUTS = itemgetter(*range(REF_X, REF_X + 3), *range(REF_V, REF_V + 3),
+                               *range(POS_X, POS_X + 3), *range(POS_V, POS_V + 3))
 
 _W = math.pi / 20.0  # the circle's angular rate (SPEC §3)
 #: xbar = [xd yd zd vxd vyd vzd x y z vx vy vz]: centre and half-range of the circle
@@ -64,13 +72,11 @@ PRESET_GAINS = {
     PRESET_ACTIVE: (5.0, 0.009, 0.2),
 }
 
-_INT_FIELDS = ("n_neurons", "seed", "preset", "adapt")
-_TUPLE_FIELDS = ("xbar_offset", "xbar_scale")
-
-
 @dataclass(frozen=True)
-class ASMCParams:
+class ASMCParams(NominalModel):
     """Parameters of the position controller (SPEC §4, §9 names; paper §4 gains).
+
+    ``m_nom``, ``g`` and ``tilt_max`` come from :class:`NominalModel`.
 
     Raises
     ------
@@ -94,10 +100,7 @@ class ASMCParams:
     a5: float = -1.0
     a6: float = -1.0
     E_max: float = 0.5
-    m_nom: float = 1.5
-    g: float = G_DEFAULT
     n_neurons: int = 9
-    tilt_max: float = 0.5
     rho_min: float = 0.1
     seed: int = 0
     preset: int = PRESET_PAPER
@@ -105,53 +108,23 @@ class ASMCParams:
     xbar_offset: tuple = XBAR_OFFSET_DEFAULT
     xbar_scale: tuple = XBAR_SCALE_DEFAULT
 
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in _INT_FIELDS:
-                if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v):
-                    raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be an integer")
-                object.__setattr__(self, f.name, int(v))
-            elif f.name in _TUPLE_FIELDS:
-                try:
-                    t = tuple(float(x) for x in v)
-                except TypeError:
-                    t = ()
-                if len(t) != N_XBAR:
-                    raise ValueError(
-                        f"parameter {f.name}={v!r} is invalid: it must hold {N_XBAR} numbers"
-                    )
-                object.__setattr__(self, f.name, t)
-            else:
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be a number")
-                object.__setattr__(self, f.name, float(v))
-        check_finite(self)
+    def validate(self):
+        """Gains, limits and switches (coercion: :class:`fmu_base.params.Parameters`)."""
+        super().validate()
         check_positive(self, "sigma_x", "sigma_y", "sigma_z", "a2_x", "a2_y", "a2_z")
         check_positive(self, "a1_x", "a1_y", "a1_z", "a3_x", "a3_y", "a3_z", allow_zero=True)
-        check_positive(self, "E_max", "m_nom", "g", "rho_min", "xbar_scale")
+        check_positive(self, "E_max", "rho_min", "xbar_scale")
         for n in ("a4", "a5", "a6"):
             v = getattr(self, n)
             if not (v == -1.0 or v >= 0.0):
-                raise ValueError(
-                    f"parameter {n}={v!r} is invalid: it must be >= 0, or -1 for the preset's value"
-                )
-        if not 0.0 < self.tilt_max < 0.5 * math.pi:
-            raise ValueError(
-                f"parameter tilt_max={self.tilt_max!r} is invalid: it must be in (0, pi/2) rad"
-            )
+                raise invalid(n, v, "it must be >= 0, or -1 for the preset's value")
         if not 1 <= self.n_neurons <= 1000:
-            raise ValueError(
-                f"parameter n_neurons={self.n_neurons!r} is invalid: it must be in 1..1000"
-            )
+            raise invalid("n_neurons", self.n_neurons, "it must be in 1..1000")
         if self.seed < 0:
-            raise ValueError(f"parameter seed={self.seed!r} is invalid: it must be >= 0")
+            raise invalid("seed", self.seed, "it must be >= 0")
         if self.preset not in PRESETS:
-            raise ValueError(
-                f"parameter preset={self.preset!r} is invalid: it must be 0 (paper) or 1 (active)"
-            )
-        if self.adapt not in (0, 1):
-            raise ValueError(f"parameter adapt={self.adapt!r} is invalid: it must be 0 or 1")
+            raise invalid("preset", self.preset, "it must be 0 (paper) or 1 (active)")
+        check_flag(self, "adapt")
 
     def adaptation_gains(self) -> tuple[float, float, float]:
         """Effective (a4, a5, a6): each -1 replaced by the preset's value."""
@@ -160,7 +133,7 @@ class ASMCParams:
         return tuple(p if v == -1.0 else v for v, p in zip(own, pre, strict=True))
 
 
-class ASMCLaw:
+class ASMCLaw(NominalPositionLaw):
     """The adaptive constrained SMC position law (law contract of :mod:`fmu_base.slave`).
 
     Parameters
@@ -168,13 +141,12 @@ class ASMCLaw:
     params : ASMCParams
     """
 
-    INPUTS = POSITION_INPUTS
     #: SPEC §9 outputs, then the RBF estimate used for the command (extra, for reports)
     OUTPUTS = (*POSITION_OUTPUTS, "Fhat_x", "Fhat_y", "Fhat_z")
 
     def __init__(self, params: ASMCParams):
+        super().__init__(params)
         p = params
-        self.params = p
         self._sigma = (p.sigma_x, p.sigma_y, p.sigma_z)
         self._a1 = (p.a1_x, p.a1_y, p.a1_z)
         self._a2 = (p.a2_x, p.a2_y, p.a2_z)
@@ -184,7 +156,6 @@ class ASMCLaw:
         self._normalise = p.preset == PRESET_ACTIVE
         self._off = p.xbar_offset
         self._scale = p.xbar_scale
-        self._t_min = 0.1 * p.m_nom * p.g
         W, c, rho = draw_initial(p.n_neurons, N_XBAR, p.preset, p.seed, p.rho_min)
         self.net = RBFNet(W, c, rho, p.rho_min)
         self.F_hat = (0.0, 0.0, 0.0)
@@ -192,11 +163,11 @@ class ASMCLaw:
     # -- law contract ---------------------------------------------------------
     def initial_outputs(self, t0: float):
         """Hover command at t0: (m_nom g, 0, 0) and Fhat = 0 (no input seen yet)."""
-        return (self.params.m_nom * self.params.g, 0.0, 0.0, 0.0, 0.0, 0.0)
+        return (self.m_nom * self.g, 0.0, 0.0, 0.0, 0.0, 0.0)
 
-    def xbar(self, u) -> list:
+    def xbar(self, u):
         """Network input [x1d, dx1d, x1, dx1] from the inputs, normalised for the active preset."""
-        xb = [u[0], u[1], u[2], u[3], u[4], u[5], u[12], u[13], u[14], u[15], u[16], u[17]]
+        xb = _XBAR_FROM_INPUTS(u)
         if self._normalise:
             xb = [(a - o) / k for a, o, k in zip(xb, self._off, self._scale)]  # noqa: B905
         return xb
@@ -216,20 +187,19 @@ class ASMCLaw:
         th = [0.0, 0.0, 0.0]
         tanh = math.tanh
         for i in range(3):
-            e = u[i] - u[12 + i]
-            de = u[3 + i] - u[15 + i]
+            e = u[REF_X + i] - u[POS_X + i]
+            de = u[REF_V + i] - u[POS_V + i]
             sg = self._sigma[i]
             s = de + sg * sat_l(e, L)
             ti = tanh(self._a2[i] * s)
             th[i] = ti
             a[i] = (
-                u[6 + i] + sg * h_gate(e, L) * de + F[i] + self._a1[i] * ti
+                u[REF_A + i] + sg * h_gate(e, L) * de + F[i] + self._a1[i] * ti
                 + self._a3[i] * sign(s)
             )  # fmt: skip
-        p = self.params
-        m = p.m_nom
+        m = self.m_nom
         T, phid, thetad = thrust_and_angles(
-            m * a[0], m * a[1], m * (a[2] + p.g), u[9], self._t_min, p.tilt_max
+            m * a[0], m * a[1], m * (a[2] + self.g), u[REF_PSI], self.t_min, self.tilt_max
         )
         if self._adapt:
             a4, a5, a6 = self._a456
@@ -253,8 +223,8 @@ class ASMCLaw:
         out = []
         L = self.params.E_max
         for i in range(3):
-            e = u[i] - u[12 + i]
-            de = u[3 + i] - u[15 + i]
+            e = u[REF_X + i] - u[POS_X + i]
+            de = u[REF_V + i] - u[POS_V + i]
             out.append((e, de, de + self._sigma[i] * sat_l(e, L), h_gate(e, L)))
         return out
 

@@ -25,43 +25,35 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .common import (
-    NominalPositionLaw,
-    axis_names,
-    axis_triple,
-    check_finite,
-    check_nominal,
-    check_positive,
-    params_from,
-)
+from fmu_base.params import check_positive, params_from
+
+from .common import NominalModel, NominalPositionLaw, axis_names, axis_triple
 from .pid import load_baseline_gains
 
 #: the gain fields of this law in ``baseline_gains.json``
 GAIN_FIELDS = ("c1_x", "c1_y", "c1_z", "c2_x", "c2_y", "c2_z")
-_D = load_baseline_gains("bs", GAIN_FIELDS)
+_DEFAULT_GAINS = load_baseline_gains("bs", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
-class PositionBSParams:
+class PositionBSParams(NominalModel):
     """Gains and nominal model of the position backstepping law.
 
-    The gain defaults are read from ``baseline_gains.json`` at import.
+    The gain defaults are read from ``baseline_gains.json`` at import; ``m_nom``, ``g``
+    and ``tilt_max`` come from :class:`NominalModel`.
     """
 
-    c1_x: float = _D["c1_x"]
-    c1_y: float = _D["c1_y"]
-    c1_z: float = _D["c1_z"]
-    c2_x: float = _D["c2_x"]
-    c2_y: float = _D["c2_y"]
-    c2_z: float = _D["c2_z"]
-    m_nom: float = 1.5
-    g: float = 9.81
-    tilt_max: float = 0.5
+    c1_x: float = _DEFAULT_GAINS["c1_x"]
+    c1_y: float = _DEFAULT_GAINS["c1_y"]
+    c1_z: float = _DEFAULT_GAINS["c1_z"]
+    c2_x: float = _DEFAULT_GAINS["c2_x"]
+    c2_y: float = _DEFAULT_GAINS["c2_y"]
+    c2_z: float = _DEFAULT_GAINS["c2_z"]
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """Gain signs, then the nominal model's rules."""
         check_positive(self, *axis_names("c1"), *axis_names("c2"))
-        check_nominal(self)
+        super().validate()
 
 
 class PositionBSLaw(NominalPositionLaw):

@@ -7,7 +7,9 @@ magnitude per call.
 from __future__ import annotations
 
 import math
-from dataclasses import fields
+from dataclasses import dataclass
+
+from fmu_base.params import Parameters, check_positive, invalid
 
 G_DEFAULT = 9.81
 
@@ -55,29 +57,6 @@ def thrust_and_angles(u1x, u1y, u1z, psid, t_min, tilt_max):
     return T, clip(phid, -tilt_max, tilt_max), clip(thetad, -tilt_max, tilt_max)
 
 
-def check_positive(obj, *names, allow_zero=False):
-    """Validate dataclass fields; the message names the parameter, its value and the rule."""
-    for n in names:
-        v = getattr(obj, n)
-        vals = v if isinstance(v, tuple) else (v,)
-        for x in vals:
-            if not (isinstance(x, (int, float)) and math.isfinite(x)) or (
-                x < 0 if allow_zero else x <= 0
-            ):
-                rule = ">= 0" if allow_zero else "> 0"
-                raise ValueError(f"parameter {n}={v!r} is invalid: it must be finite and {rule}")
-
-
-def check_finite(obj):
-    """Every float field (and tuple of floats) of a dataclass must be finite."""
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        vals = v if isinstance(v, tuple) else (v,)
-        for x in vals:
-            if isinstance(x, float) and not math.isfinite(x):
-                raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be finite")
-
-
 # ---------------------------------------------------------------------------
 # Shared by the position and attitude laws (baselines and proposed alike).
 # ---------------------------------------------------------------------------
@@ -95,6 +74,42 @@ ATTITUDE_INPUTS = (
 )  # fmt: skip
 #: ... and writes these outputs.
 ATTITUDE_OUTPUTS = ("Mx", "My", "Mz")
+
+
+def _first_of_three(names, first, second, third):
+    """Index of ``first`` in ``names``, checking ``second`` and ``third`` follow it."""
+    i = names.index(first)
+    if names[i : i + 3] != (first, second, third):
+        raise RuntimeError(f"port table {names}: {first} {second} {third} must be consecutive")
+    return i
+
+
+# Where the laws find their inputs, derived once from the port tables above: ``u[REF_X + i]``
+# is the reference position on axis i (x, y, z), and so on. Each group of three is
+# consecutive in x, y, z (or phi, theta, psi) order; the import fails otherwise.
+#: position controllers: reference position xd, yd, zd ...
+REF_X = _first_of_three(POSITION_INPUTS, "xd", "yd", "zd")
+#: ... reference velocity vxd, vyd, vzd ...
+REF_V = _first_of_three(POSITION_INPUTS, "vxd", "vyd", "vzd")
+#: ... reference acceleration axd, ayd, azd ...
+REF_A = _first_of_three(POSITION_INPUTS, "axd", "ayd", "azd")
+#: ... desired yaw psid ...
+REF_PSI = POSITION_INPUTS.index("psid")
+#: ... vehicle position x, y, z ...
+POS_X = _first_of_three(POSITION_INPUTS, "x", "y", "z")
+#: ... and vehicle velocity vx, vy, vz.
+POS_V = _first_of_three(POSITION_INPUTS, "vx", "vy", "vz")
+#: attitude controllers: set-points phid, thetad, psid ...
+ATT_REF = _first_of_three(ATTITUDE_INPUTS, "phid", "thetad", "psid")
+#: ... yaw rate and acceleration set-points dpsid, ddpsid ...
+ATT_DPSI = ATTITUDE_INPUTS.index("dpsid")
+ATT_DDPSI = ATTITUDE_INPUTS.index("ddpsid")
+#: ... measured attitude phi, theta, psi and body rates p, q, r (x_l = u[ATT_XL])
+ATT_X = _first_of_three(ATTITUDE_INPUTS, "phi", "theta", "psi")
+ATT_W = _first_of_three(ATTITUDE_INPUTS, "p", "q", "r")
+if ATT_W != ATT_X + 3:
+    raise RuntimeError(f"port table {ATTITUDE_INPUTS}: the rates must follow the angles")
+ATT_XL = slice(ATT_X, ATT_X + 6)
 
 #: Unit and description of every SPEC §9 controller port, for the FMU declarations.
 PORT_DOC = {
@@ -145,23 +160,9 @@ def port_vars(names, interval=False):
     interval : bool
         True for commands held over [t_k, t_{k+1}) (SPEC §7).
     """
-    from fmu_base.ports import R
+    from fmu_base.ports import real_var
 
-    return tuple(R(n, *PORT_DOC[n], interval=interval) for n in names)
-
-
-def param_var(cls, name, unit, description):
-    """Declare the dataclass field ``cls.name`` as an FMU parameter; the start is its default.
-
-    Integer fields become FMI Integers. Keeping the default in the dataclass only means no
-    value is spelled twice.
-    """
-    from fmu_base.ports import I, R
-
-    default = {f.name: f.default for f in fields(cls)}[name]
-    if isinstance(default, int) and not isinstance(default, bool):
-        return I(name, description, default, unit)
-    return R(name, unit, description, float(default))
+    return tuple(real_var(n, *PORT_DOC[n], interval=interval) for n in names)
 
 
 def axis_param_vars(cls, prefix, unit, description, axes=AXES_XYZ):
@@ -169,7 +170,11 @@ def axis_param_vars(cls, prefix, unit, description, axes=AXES_XYZ):
 
     ``description`` may contain ``{axis}``, replaced by the axis name.
     """
-    return tuple(param_var(cls, f"{prefix}_{a}", unit, description.format(axis=a)) for a in axes)
+    from fmu_base.ports import parameter_var
+
+    return tuple(
+        parameter_var(cls, f"{prefix}_{a}", unit, description.format(axis=a)) for a in axes
+    )
 
 
 def axis_triple(obj, prefix, axes=AXES_XYZ):
@@ -182,37 +187,29 @@ def axis_names(prefix, axes=AXES_XYZ):
     return tuple(f"{prefix}_{a}" for a in axes)
 
 
-def params_from(cls, params):
-    """Build the parameter dataclass ``cls`` from an FMU parameter dict.
+@dataclass(frozen=True)
+class NominalModel(Parameters):
+    """The vehicle model every position controller knows; base of their parameter classes.
 
-    Raises
-    ------
-    ValueError
-        naming any parameter ``cls`` does not know.
+    Parameters
+    ----------
+    m_nom : float
+        Vehicle mass known to the controller, kg (> 0); the paper's 1.5 kg.
+    g : float
+        Gravitational acceleration fed forward, m/s^2 (> 0).
+    tilt_max : float
+        Limit of the desired roll and pitch angles, rad, in (0, pi/2).
     """
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(params) - known)
-    if unknown:
-        raise ValueError(
-            f"unknown parameter(s) {', '.join(unknown)} for {cls.__name__}: "
-            f"the known ones are {', '.join(sorted(known))}"
-        )
-    return cls(**params)
 
+    m_nom: float = 1.5
+    g: float = G_DEFAULT
+    tilt_max: float = 0.5
 
-def check_nominal(obj):
-    """Validate the fields every position controller has: ``m_nom``, ``g``, ``tilt_max``."""
-    check_positive(obj, "m_nom", "g", "tilt_max")
-    if not obj.tilt_max < 0.5 * math.pi:
-        raise ValueError(f"parameter tilt_max={obj.tilt_max!r} is invalid: it must be < pi/2 rad")
-
-
-def check_flag(obj, *names):
-    """Integer 0/1 switches: the message names the parameter, its value and the rule."""
-    for n in names:
-        v = getattr(obj, n)
-        if v not in (0, 1):
-            raise ValueError(f"parameter {n}={v!r} is invalid: it must be the integer 0 or 1")
+    def validate(self):
+        """``m_nom``, ``g`` > 0 and 0 < ``tilt_max`` < pi/2; subclasses extend it."""
+        check_positive(self, "m_nom", "g", "tilt_max")
+        if not self.tilt_max < 0.5 * math.pi:
+            raise invalid("tilt_max", self.tilt_max, "it must be < pi/2 rad")
 
 
 def accel_to_command(ax, ay, az, psid, m_nom, g, t_min, tilt_max):
@@ -226,9 +223,9 @@ def accel_to_command(ax, ay, az, psid, m_nom, g, t_min, tilt_max):
 class NominalPositionLaw:
     """Base of the position baselines: a desired acceleration on the nominal model.
 
-    Subclasses set ``self.params`` through ``__init__`` here and implement ``step``; they
-    call :meth:`command` with their desired world acceleration. Laws without internal
-    state inherit the (empty) :meth:`get_state` / :meth:`set_state`.
+    Subclasses set ``self.params`` (a :class:`NominalModel`) through ``__init__`` here and
+    implement ``step``; they call :meth:`command` with their desired world acceleration.
+    Laws without internal state inherit the (empty) :meth:`get_state` / :meth:`set_state`.
     """
 
     INPUTS = POSITION_INPUTS

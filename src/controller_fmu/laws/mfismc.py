@@ -24,20 +24,22 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from fmu_base.params import Parameters, check_positive, invalid, params_from
 from fmu_base.slave import StepError
 
 from .common import (
+    ATT_DDPSI,
+    ATT_DPSI,
+    ATT_REF,
+    ATT_XL,
     ATTITUDE_INPUTS,
     ATTITUDE_OUTPUTS,
-    check_finite,
-    check_positive,
     h_gate,
-    params_from,
     sat_l,
     sign,
 )
@@ -88,7 +90,7 @@ G_DEFAULT_MATRIX = _flat(_DEFAULTS["G"])
 
 
 @dataclass(frozen=True)
-class MFISMCParams:
+class MFISMCParams(Parameters):
     """Parameters of the attitude MFISMC (SPEC §5, §9; paper §4 gains).
 
     ``F1`` is 3 x 6 and ``G`` 3 x 3, both flat and row major (FMI names
@@ -118,25 +120,8 @@ class MFISMCParams:
     E3_max: float = 0.5
     td_bandwidth: float = 40.0
 
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in ("F1", "G"):
-                n = 18 if f.name == "F1" else 9
-                try:
-                    t = tuple(float(x) for x in v)
-                except TypeError:
-                    t = ()
-                if len(t) != n:
-                    raise ValueError(
-                        f"parameter {f.name}={v!r} is invalid: it must hold {n} numbers (row major)"
-                    )
-                object.__setattr__(self, f.name, t)
-            else:
-                if isinstance(v, bool) or not isinstance(v, (int, float)):
-                    raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be a number")
-                object.__setattr__(self, f.name, float(v))
-        check_finite(self)
+    def validate(self):
+        """Gains, limits and G (coercion: :class:`fmu_base.params.Parameters`)."""
         check_positive(self, "tau_phi", "tau_theta", "tau_psi", "k2_phi", "k2_theta", "k2_psi")
         check_positive(
             self, "k1_phi", "k1_theta", "k1_psi", "k3_phi", "k3_theta", "k3_psi", allow_zero=True
@@ -156,13 +141,15 @@ def g_inverse(G) -> tuple:
     """
     A = np.array(G, dtype=float).reshape(3, 3)
     if not np.all(np.isfinite(A)):
-        raise ValueError(f"parameter G={tuple(G)!r} is invalid: it must be finite")
+        raise invalid("G", tuple(G), "it must be finite")
     with np.errstate(all="ignore"):
         cond = float(np.linalg.cond(A))
     if not (math.isfinite(cond) and cond <= COND_MAX):
-        raise ValueError(
-            f"parameter G={tuple(G)!r} is invalid: its condition number {cond:.3g} "
-            f"exceeds {COND_MAX:.0e} (G must have rank 3 and be well conditioned)"
+        raise invalid(
+            "G",
+            tuple(G),
+            f"its condition number {cond:.3g} exceeds {COND_MAX:.0e} "
+            "(G must have rank 3 and be well conditioned)",
         )
     return tuple(float(x) for x in np.linalg.inv(A).ravel())
 
@@ -205,14 +192,14 @@ class MFISMCLaw:
             The last four are the filtered set-points at t used for M.
         """
         try:
-            fp, dfp, ddfp = self.td_phi.step(u[0], h)
-            ft, dft, ddft = self.td_theta.step(u[1], h)
+            fp, dfp, ddfp = self.td_phi.step(u[ATT_REF], h)
+            ft, dft, ddft = self.td_theta.step(u[ATT_REF + 1], h)
         except ValueError as e:
             raise StepError(str(e)) from None
-        x3d = (fp, ft, u[2])
-        dx3d = (dfp, dft, u[3])
-        ddx3d = (ddfp, ddft, u[4])
-        xl = u[5:11]
+        x3d = (fp, ft, u[ATT_REF + 2])
+        dx3d = (dfp, dft, u[ATT_DPSI])
+        ddx3d = (ddfp, ddft, u[ATT_DDPSI])
+        xl = u[ATT_XL]
         L = self.params.E3_max
         tanh = math.tanh
         v = [0.0, 0.0, 0.0]

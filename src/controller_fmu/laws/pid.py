@@ -54,19 +54,17 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
+from fmu_base.params import Parameters, check_flag, check_positive, params_from
+
 from .common import (
     ATTITUDE_INPUTS,
     ATTITUDE_OUTPUTS,
     AXES_ATT,
     AXES_RATE,
+    NominalModel,
     NominalPositionLaw,
     axis_names,
     axis_triple,
-    check_finite,
-    check_flag,
-    check_nominal,
-    check_positive,
-    params_from,
 )
 
 TWO_PI = 2.0 * math.pi
@@ -126,37 +124,35 @@ GAIN_FIELDS = (
     "kp_x", "kp_y", "kp_z", "kd_x", "kd_y", "kd_z", "ki_x", "ki_y", "ki_z",
     "i_max_x", "i_max_y", "i_max_z",
 )  # fmt: skip
-_D = load_baseline_gains("pid", GAIN_FIELDS)
+_DEFAULT_GAINS = load_baseline_gains("pid", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
-class PositionPIDParams:
+class PositionPIDParams(NominalModel):
     """Gains and nominal model of the position PID (see the module docstring).
 
-    The gain defaults are read from :data:`BASELINE_GAINS_PATH` at import.
+    The gain defaults are read from :data:`BASELINE_GAINS_PATH` at import; ``m_nom``,
+    ``g`` and ``tilt_max`` come from :class:`NominalModel`.
     """
 
-    kp_x: float = _D["kp_x"]
-    kp_y: float = _D["kp_y"]
-    kp_z: float = _D["kp_z"]
-    kd_x: float = _D["kd_x"]
-    kd_y: float = _D["kd_y"]
-    kd_z: float = _D["kd_z"]
-    ki_x: float = _D["ki_x"]
-    ki_y: float = _D["ki_y"]
-    ki_z: float = _D["ki_z"]
-    i_max_x: float = _D["i_max_x"]
-    i_max_y: float = _D["i_max_y"]
-    i_max_z: float = _D["i_max_z"]
-    m_nom: float = 1.5
-    g: float = 9.81
-    tilt_max: float = 0.5
+    kp_x: float = _DEFAULT_GAINS["kp_x"]
+    kp_y: float = _DEFAULT_GAINS["kp_y"]
+    kp_z: float = _DEFAULT_GAINS["kp_z"]
+    kd_x: float = _DEFAULT_GAINS["kd_x"]
+    kd_y: float = _DEFAULT_GAINS["kd_y"]
+    kd_z: float = _DEFAULT_GAINS["kd_z"]
+    ki_x: float = _DEFAULT_GAINS["ki_x"]
+    ki_y: float = _DEFAULT_GAINS["ki_y"]
+    ki_z: float = _DEFAULT_GAINS["ki_z"]
+    i_max_x: float = _DEFAULT_GAINS["i_max_x"]
+    i_max_y: float = _DEFAULT_GAINS["i_max_y"]
+    i_max_z: float = _DEFAULT_GAINS["i_max_z"]
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """kp, kd > 0; ki, i_max >= 0; the nominal model's rules."""
         check_positive(self, *axis_names("kp"), *axis_names("kd"))
         check_positive(self, *axis_names("ki"), *axis_names("i_max"), allow_zero=True)
-        check_nominal(self)
+        super().validate()
 
 
 class PositionPIDLaw(NominalPositionLaw):
@@ -206,7 +202,7 @@ def _clamp(v, lim):
 
 
 @dataclass(frozen=True)
-class AttitudePIDParams:
+class AttitudePIDParams(Parameters):
     """Gains of the paper's cascade attitude PID (paper §4 defaults)."""
 
     kp3_phi: float = 7.5
@@ -224,8 +220,8 @@ class AttitudePIDParams:
     deriv_N: float = 100.0
     rate_ff: int = 0
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """kp3, kp4 > 0; kd4, ki4, deriv_N >= 0; rate_ff 0 or 1."""
         check_positive(self, *axis_names("kp3", AXES_ATT), *axis_names("kp4", AXES_RATE))
         check_positive(
             self,

@@ -27,49 +27,41 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from .common import (
-    NominalPositionLaw,
-    axis_names,
-    axis_triple,
-    check_finite,
-    check_nominal,
-    check_positive,
-    params_from,
-)
+from fmu_base.params import check_positive, params_from
+
+from .common import NominalModel, NominalPositionLaw, axis_names, axis_triple
 from .pid import load_baseline_gains
 
 #: the gain fields of this law in ``baseline_gains.json``
 GAIN_FIELDS = (
     "lam_x", "lam_y", "lam_z", "k_x", "k_y", "k_z", "phi_x", "phi_y", "phi_z",
 )  # fmt: skip
-_D = load_baseline_gains("smc", GAIN_FIELDS)
+_DEFAULT_GAINS = load_baseline_gains("smc", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
-class PositionSMCParams:
+class PositionSMCParams(NominalModel):
     """Gains and nominal model of the conventional position SMC.
 
-    The gain defaults are read from ``baseline_gains.json`` at import.
+    The gain defaults are read from ``baseline_gains.json`` at import; ``m_nom``, ``g``
+    and ``tilt_max`` come from :class:`NominalModel`.
     """
 
-    lam_x: float = _D["lam_x"]
-    lam_y: float = _D["lam_y"]
-    lam_z: float = _D["lam_z"]
-    k_x: float = _D["k_x"]
-    k_y: float = _D["k_y"]
-    k_z: float = _D["k_z"]
-    phi_x: float = _D["phi_x"]
-    phi_y: float = _D["phi_y"]
-    phi_z: float = _D["phi_z"]
-    m_nom: float = 1.5
-    g: float = 9.81
-    tilt_max: float = 0.5
+    lam_x: float = _DEFAULT_GAINS["lam_x"]
+    lam_y: float = _DEFAULT_GAINS["lam_y"]
+    lam_z: float = _DEFAULT_GAINS["lam_z"]
+    k_x: float = _DEFAULT_GAINS["k_x"]
+    k_y: float = _DEFAULT_GAINS["k_y"]
+    k_z: float = _DEFAULT_GAINS["k_z"]
+    phi_x: float = _DEFAULT_GAINS["phi_x"]
+    phi_y: float = _DEFAULT_GAINS["phi_y"]
+    phi_z: float = _DEFAULT_GAINS["phi_z"]
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """Gain signs, then the nominal model's rules."""
         check_positive(self, *axis_names("lam"), *axis_names("phi"))
         check_positive(self, *axis_names("k"), allow_zero=True)
-        check_nominal(self)
+        super().validate()
 
 
 class PositionSMCLaw(NominalPositionLaw):
