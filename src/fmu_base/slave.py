@@ -18,6 +18,9 @@ returns a pure-Python law. The law contract (every law in
 ``law.get_state() -> dict`` / ``law.set_state(dict)``
     JSON-serialisable internal state (FMU get/set state).
 
+:class:`Law` states this contract as a :class:`typing.Protocol` (``law.INPUTS`` and
+``law.OUTPUTS`` name the ports in order); every law satisfies it (a unit test checks each).
+
 The base class does everything else: registration, parameter storage,
 initialisation, input checks, logging of failures as FMI errors (never a
 crash), and FMU state including the law's arrays.
@@ -27,6 +30,8 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Sequence
+from typing import Protocol, runtime_checkable
 
 from pythonfmu import Fmi2Causality, Fmi2Initial, Fmi2Slave, Fmi2Variability
 from pythonfmu.enums import Fmi2Status
@@ -38,6 +43,42 @@ from .ports import expand
 
 class StepError(Exception):
     """A law's step failed for a reason the FMU reports as an FMI error."""
+
+
+@runtime_checkable
+class Law(Protocol):
+    """The law contract (see the module docstring) as a structural type.
+
+    Attributes
+    ----------
+    INPUTS, OUTPUTS : tuple of str
+        Port names, in the order of ``u`` and of the returned outputs.
+    """
+
+    INPUTS: tuple
+    OUTPUTS: tuple
+
+    def initial_outputs(self, t0: float) -> Sequence[float]:
+        """Outputs at the start time ``t0``, from parameters only."""
+        ...
+
+    def step(self, t: float, h: float, u: Sequence[float]) -> Sequence[float]:
+        """Advance from ``t`` to ``t + h`` with the inputs ``u`` at ``t``; the outputs after."""
+        ...
+
+    def get_state(self) -> dict:
+        """JSON-serialisable internal state."""
+        ...
+
+    def set_state(self, state: dict) -> None:
+        """Restore a state from :meth:`get_state`."""
+        ...
+
+
+class LawFactory(Protocol):
+    """``make_law(params)``: the law for an FMU parameter dict; ``ValueError`` if one is bad."""
+
+    def __call__(self, params: dict) -> Law: ...
 
 
 AUTHOR = "quadfmu developers"
@@ -122,7 +163,8 @@ class QuadSlave(Fmi2Slave):
             )
 
     # -- to be provided by the FMU script --------------------------------
-    def make_law(self, params: dict):  # pragma: no cover - abstract
+    def make_law(self, params: dict) -> Law:  # pragma: no cover - abstract
+        """The law for the parameter values (:class:`LawFactory`); set by each FMU script."""
         raise NotImplementedError
 
     def params(self) -> dict:
