@@ -1,4 +1,7 @@
-"""AttitudeMFISMC FMU: the paper's model-free iterative sliding-mode attitude control (SPEC §5)."""
+"""AttitudeMFISMC FMU: the paper's model-free iterative sliding-mode attitude control.
+
+Law: docs/controllers.md#mfismc-attitude-controller; ports: docs/ports.md#roles-and-ports.
+"""
 
 from controller_fmu.laws import mfismc
 from controller_fmu.laws.common import (

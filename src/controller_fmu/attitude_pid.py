@@ -1,4 +1,7 @@
-"""AttitudePID FMU: the paper's cascade attitude PID (paper §4, SPEC §6, §9)."""
+"""AttitudePID FMU: the paper's cascade attitude PID (paper §4).
+
+Law: docs/controllers.md#attitude-pid; ports: docs/ports.md#roles-and-ports.
+"""
 
 from controller_fmu.laws import pid
 from controller_fmu.laws.common import (

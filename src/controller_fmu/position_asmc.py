@@ -1,4 +1,7 @@
-"""PositionASMC FMU: the paper's adaptive RBFNN state-constrained SMC (SPEC §4, §9)."""
+"""PositionASMC FMU: the paper's adaptive RBFNN state-constrained SMC.
+
+Law: docs/controllers.md#proposed-position-controller; ports: docs/ports.md#roles-and-ports.
+"""
 
 from controller_fmu.laws import asmc
 from controller_fmu.laws.common import axis_param_vars

@@ -1,4 +1,7 @@
-"""PositionBS FMU: the position backstepping baseline (SPEC §6, §9)."""
+"""PositionBS FMU: the position backstepping baseline.
+
+Law: docs/controllers.md#backstepping; ports: docs/ports.md#roles-and-ports.
+"""
 
 from controller_fmu.laws import backstepping
 from controller_fmu.laws.common import axis_param_vars

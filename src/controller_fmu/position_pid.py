@@ -1,4 +1,7 @@
-"""PositionPID FMU: the position PID baseline with anti-windup (SPEC §6, §9)."""
+"""PositionPID FMU: the position PID baseline with anti-windup.
+
+Law: docs/controllers.md#position-pid; ports: docs/ports.md#roles-and-ports.
+"""
 
 from controller_fmu.laws import pid
 from controller_fmu.laws.common import axis_param_vars

@@ -1,4 +1,7 @@
-"""PositionSMC FMU: the conventional position sliding-mode baseline (SPEC §6, §9)."""
+"""PositionSMC FMU: the conventional position sliding-mode baseline.
+
+Law: docs/controllers.md#conventional-smc; ports: docs/ports.md#roles-and-ports.
+"""
 
 from controller_fmu.laws import smc
 from controller_fmu.laws.common import axis_param_vars

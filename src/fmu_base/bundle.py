@@ -1,7 +1,7 @@
 """The code bundled into every FMU, and the guard against mixing builds.
 
 pythonfmu FMUs loaded in one process share one interpreter and one
-``sys.modules`` (SPEC §10). Every quadfmu FMU bundles the same packages
+``sys.modules`` (docs/tools.md#shared-interpreter). Every quadfmu FMU bundles the same packages
 (:data:`PACKAGES`), built from the same sources, plus a file
 ``quadfmu_bundle.txt`` with their content digest. When an FMU starts it
 compares that digest with the digest of the packages actually imported in the

@@ -39,7 +39,8 @@ class Var:
         Outputs only. False: the value after doStep(t_k, h) is a value at
         t_{k+1} (states, references). True: it describes the interval
         [t_k, t_{k+1}) (commands held over the step, applied torques, rotor
-        speeds, ``saturated``); the master records it in row k (SPEC §7).
+        speeds, ``saturated``); the master records it in row k
+        (docs/timing.md#interval-and-instant-outputs).
     """
 
     name: str

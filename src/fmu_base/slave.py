@@ -13,7 +13,7 @@ returns a pure-Python law. The law contract (every law in
     outputs at t0 (the experiment's start time), from parameters only, in ``OUTPUTS`` order.
 ``law.step(t, h, u) -> sequence of float``
     ``u`` holds the inputs at ``t`` in ``INPUTS`` order (read, never kept);
-    returns the outputs after the step (SPEC §7 timing). Raises
+    returns the outputs after the step (docs/timing.md#step-semantics). Raises
     :class:`StepError` for a failure with a reason (non-finite state, ...).
 ``law.get_state() -> dict`` / ``law.set_state(dict)``
     JSON-serialisable internal state (FMU get/set state).

@@ -1,4 +1,6 @@
-"""Quadrotor rigid-body dynamics of An, Zhou & Wang (2024), eqs. (1)-(5), in SPEC §1-§2 axes.
+"""Quadrotor rigid-body dynamics of An, Zhou & Wang (2024), eqs. (1)-(5), in our axes.
+
+Model: docs/model.md (frames: docs/model.md#frames-and-conventions).
 
 World frame W: x, y horizontal, z up. Body frame B: x forward, y left, z up along
 the thrust. Euler angles ZYX, ``R = Rz(psi) Ry(theta) Rx(phi)`` maps body to world.
@@ -12,10 +14,10 @@ State (12 floats) ``s = [x, y, z, u, v, w, phi, theta, psi, p, q, r]``::
 
 with ``d1(t) = amp * sin(d1_freq t + d1_phase)`` in body axes and ``d2`` constant.
 
-Actuation (SPEC §2): the commanded thrust and torques become squared rotor
-speeds through the inverse of the allocation matrix ``A`` of eq. (4); each
-``w_i^2`` is clipped to ``[0, w_max^2]`` and the plant applies what the clipped
-speeds give. Rotor 1 sits at -x (rear), 2 at -y (right), 3 at +x (front), 4 at
+Actuation (docs/model.md#rotor-allocation-and-saturation): the commanded thrust and
+torques become squared rotor speeds through the inverse of the allocation matrix ``A``
+of eq. (4); each ``w_i^2`` is clipped to ``[0, w_max^2]`` and the plant applies what the
+clipped speeds give. Rotor 1 sits at -x (rear), 2 at -y (right), 3 at +x (front), 4 at
 +y (left); 1 and 3 spin counter-clockwise seen from above, 2 and 4 clockwise.
 
 Plain Python floats throughout the hot path: for 3-vectors they are about ten
@@ -42,11 +44,16 @@ THETA_LIMIT = 1.4
 POSITION_LIMIT = 1e3
 
 STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
+#: Std of the measurement noise on the attitude in the paper's noisy case (Fig. 7: variance
+#: 2.5e-5 rad^2), rad: the one source of this value for every experiment that turns the
+#: noise on (the plant's own default ``noise_std`` is 0, off); docs/model.md, "Measurement
+#: noise".
+PAPER_NOISE_STD = 0.005
 
 
 @dataclass(frozen=True)
 class PlantParams(Parameters):
-    """Plant parameters, SPEC §9 names; defaults are the paper's scenario (Table 1, §4).
+    """Plant parameters; defaults are the paper's scenario (Table 1, §4; docs/model.md#parameters).
 
     Parameters
     ----------
@@ -62,7 +69,7 @@ class PlantParams(Parameters):
         Principal moments of inertia, kg.m^2 (> 0).
     Dx, Dy, Dz : float
         Air drag coefficients, N.s^2/m^2 (>= 0), world axes: force ``-D v|v|``.
-        The paper gives none; default 0.01 (SPEC §2).
+        The paper gives none; default 0.01 (docs/model.md#drag).
     w_max : float
         Maximum rotor speed, rad/s (> 0).
     g : float
@@ -91,7 +98,8 @@ class PlantParams(Parameters):
     d2x, d2y, d2z : float
         Constant angular-acceleration disturbance d2, rad/s^2.
     noise_std : float
-        Std of the Gaussian noise on the measured attitude, rad (>= 0; 0 = off).
+        Std of the Gaussian noise on the measured attitude, rad (>= 0; 0 = off, the
+        default); the paper's noisy case is :data:`PAPER_NOISE_STD`.
     noise_std_rate : float
         Std of the Gaussian noise on the measured rates, rad/s (>= 0; 0 = off).
     seed : int
@@ -172,7 +180,8 @@ class PlantParams(Parameters):
 
 
 def rotation(phi: float, theta: float, psi: float):
-    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)`` (SPEC §1).
+    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)``
+    (docs/model.md#euler-angles-and-rotation-matrix).
 
     Parameters
     ----------
@@ -225,7 +234,8 @@ def forward(w2, p: PlantParams):
 
 
 def allocate(T: float, Mx: float, My: float, Mz: float, p: PlantParams):
-    """Invert the allocation, clip each ``w_i^2`` to ``[0, w_max^2]`` (SPEC §2).
+    """Invert the allocation, clip each ``w_i^2`` to ``[0, w_max^2]``
+    (docs/model.md#rotor-allocation-and-saturation).
 
     Parameters
     ----------
@@ -303,7 +313,7 @@ def _rhs_consts(p: PlantParams):
 
 
 def _rhs(s, T, Mx, My, Mz, d1x, d1y, d1z, c, _abs=abs):
-    """Right-hand side of SPEC §2 (hot path: plain floats, everything inlined)."""
+    """Right-hand side (docs/model.md#plant-dynamics); hot path: plain floats, all inlined."""
     _, _, _, u, v, w, phi, th, psi, p, q, r = s
     inv_m, Dx, Dy, Dz, g, ax, ay, az, iJx, iJy, iJz, d2x, d2y, d2z = c
     sf = sin(phi)
@@ -357,7 +367,7 @@ def disturbance_d1(t: float, p: PlantParams):
 
 
 def derivatives(t: float, x, u_act, p: PlantParams):
-    """State derivative of SPEC §2.
+    """State derivative (docs/model.md#plant-dynamics).
 
     Parameters
     ----------

@@ -1,8 +1,11 @@
-"""FMU script ``QuadrotorPlant``: the quadrotor of SPEC §2 (eqs. 1-5), RK4 inside doStep.
+"""FMU script ``QuadrotorPlant``: the quadrotor (eqs. 1-5), RK4 inside doStep.
+
+Model: docs/model.md.
 
 The law is :class:`plant_fmu.dynamics.QuadrotorPlantLaw`; this script only
-declares the variables (SPEC §9 names). The module name ``quadrotor_plant``
-is the FMU's script name and must stay unique among the FMUs (SPEC §10).
+declares the variables (names: docs/ports.md). The module name ``quadrotor_plant``
+is the FMU's script name and must stay unique among the FMUs
+(docs/tools.md#shared-interpreter).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Reference trajectories (SPEC §3) with analytic first and second derivatives.
+"""Reference trajectories (docs/trajectories.md) with analytic first and second derivatives.
 
 Time ``t`` is the FMU's (absolute) simulation time, s. ``omega = 2 pi / period``.
 The shape is chosen by the integer parameter ``shape``:

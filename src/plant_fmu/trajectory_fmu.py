@@ -1,8 +1,10 @@
-"""FMU script ``Trajectory``: the reference trajectories of SPEC §3.
+"""FMU script ``Trajectory``: the reference trajectories of
+docs/trajectories.md.
 
 The law is :class:`plant_fmu.trajectory.TrajectoryLaw`; this script only
 declares the variables. The module name ``trajectory_fmu`` is the FMU's script
-name and must stay unique among the FMUs (SPEC §10).
+name and must stay unique among the FMUs
+(docs/tools.md#shared-interpreter).
 """
 
 from __future__ import annotations

@@ -1,6 +1,8 @@
-"""Adaptive RBFNN state-constrained sliding-mode position controller (eqs. 6-12, 22-24; SPEC §4).
+"""Adaptive RBFNN state-constrained sliding-mode position controller (eqs. 6-12, 22-24).
 
-World frame, z up (SPEC §1). Per axis i:
+docs/controllers.md#proposed-position-controller.
+
+World frame, z up (docs/model.md#world-and-body-frames). Per axis i:
 
     e1 = x1d - x1,  de1 = dx1d - dx1,  s1 = de1 + sigma sat_L(e1)    (limit E_max)
     H  = 1 if |e1| < E_max else 0                                      (eq. 6)
@@ -25,7 +27,7 @@ Presets (``preset``):
 ``a4``, ``a5``, ``a6`` default to -1, meaning "the preset's value"; any value
 >= 0 overrides the preset. ``adapt`` = 0 freezes W, c and rho.
 
-Timing (SPEC §7): ``step(t, h, u)`` computes the command from the inputs at t
+Timing (docs/timing.md#controllers): ``step(t, h, u)`` computes the command from the inputs at t
 and the network at t, then advances the network by one explicit Euler step
 over h with the same inputs, and returns the command (held on [t, t + h)).
 """
@@ -61,7 +63,7 @@ N_XBAR = 12
 _XBAR_FROM_INPUTS = itemgetter(*range(REF_X, REF_X + 3), *range(REF_V, REF_V + 3),
                                *range(POS_X, POS_X + 3), *range(POS_V, POS_V + 3))
 
-_W = math.pi / 20.0  # the circle's angular rate (SPEC §3)
+_W = math.pi / 20.0  # the circle's angular rate (docs/trajectories.md#circle)
 #: xbar = [xd yd zd vxd vyd vzd x y z vx vy vz]: centre and half-range of the circle
 XBAR_OFFSET_DEFAULT = (0.0, 0.0, 3.0, 0.0, 0.0, 0.0) * 2
 XBAR_SCALE_DEFAULT = (0.5, 0.5, 2.0, 0.5 * _W, 0.5 * _W, 2.0 * _W) * 2
@@ -74,7 +76,7 @@ PRESET_GAINS = {
 
 @dataclass(frozen=True)
 class ASMCParams(NominalModel):
-    """Parameters of the position controller (SPEC §4, §9 names; paper §4 gains).
+    """Parameters of the position controller (docs/controllers.md#parameters-of-positionasmc).
 
     ``m_nom``, ``g`` and ``tilt_max`` come from :class:`NominalModel`.
 
@@ -141,7 +143,8 @@ class ASMCLaw(NominalPositionLaw):
     params : ASMCParams
     """
 
-    #: SPEC §9 outputs, then the RBF estimate used for the command (extra, for reports)
+    #: The role's outputs (docs/ports.md), then the RBF estimate used for the command (extra,
+    #: for reports)
     OUTPUTS = (*POSITION_OUTPUTS, "Fhat_x", "Fhat_y", "Fhat_z")
 
     def __init__(self, params: ASMCParams):

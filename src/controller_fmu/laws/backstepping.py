@@ -1,4 +1,6 @@
-"""Position backstepping (BS) baseline on the nominal double integrator (SPEC §6).
+"""Position backstepping (BS) baseline on the nominal double integrator.
+
+docs/controllers.md#backstepping.
 
 Per world axis, the nominal model is ẍ = a (the desired acceleration, realised through
 u1 = m_nom·(a + [0, 0, g]); drag and d1 are unknown to the controller). Backstepping:
@@ -15,7 +17,7 @@ u1 = m_nom·(a + [0, 0, g]); drag and d1 are unknown to the controller). Backste
 In error terms this is a PD with feedforward, a = ẍd + (1 + c1·c2)·e + (c1 + c2)·ė,
 whose error poles are the roots of s² + (c1 + c2)·s + 1 + c1·c2. Default gains are the
 tuned ones of ``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``,
-SPEC §6). The tuning starts from hand-picked placeholders
+docs/experiments.md#baseline-tuning). The tuning starts from hand-picked placeholders
 (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): c1 = c2 = 2 (x, y: poles
 −2 ± i) and c1 = c2 = 3 (z: −3 ± i), the same bandwidths as the PID's placeholders. No
 internal state.

@@ -38,7 +38,9 @@ def clip(x: float, lo: float, hi: float) -> float:
 
 
 def thrust_and_angles(u1x, u1y, u1z, psid, t_min, tilt_max):
-    """Thrust and desired roll/pitch from the world-frame force u1 (SPEC §4).
+    """Thrust and desired roll/pitch from the world-frame force u1.
+
+    docs/controllers.md#thrust-and-angle-extraction:
 
     T = max(|u1|, t_min); phid = asin(clip((u1x sin psid - u1y cos psid)/T, -1, 1));
     thetad = atan2(u1x cos psid + u1y sin psid, u1z); both tilts clipped to
@@ -61,7 +63,7 @@ def thrust_and_angles(u1x, u1y, u1z, psid, t_min, tilt_max):
 # Shared by the position and attitude laws (baselines and proposed alike).
 # ---------------------------------------------------------------------------
 
-#: SPEC §9 port orders: every position controller reads these inputs ...
+#: Port orders (docs/ports.md#roles-and-ports): every position controller reads these inputs ...
 POSITION_INPUTS = (
     "xd", "yd", "zd", "vxd", "vyd", "vzd", "axd", "ayd", "azd", "psid", "dpsid", "ddpsid",
     "x", "y", "z", "vx", "vy", "vz",
@@ -111,7 +113,7 @@ if ATT_W != ATT_X + 3:
     raise RuntimeError(f"port table {ATTITUDE_INPUTS}: the rates must follow the angles")
 ATT_XL = slice(ATT_X, ATT_X + 6)
 
-#: Unit and description of every SPEC §9 controller port, for the FMU declarations.
+#: Unit and description of every controller port (docs/ports.md), for the FMU declarations.
 PORT_DOC = {
     "xd": ("m", "desired world x position"),
     "yd": ("m", "desired world y position"),
@@ -151,14 +153,15 @@ AXES_RATE = ("p", "q", "r")
 
 
 def port_vars(names, interval=False):
-    """FMU declarations (:class:`fmu_base.ports.Var`) of SPEC §9 ports, in ``names`` order.
+    """FMU declarations (:class:`fmu_base.ports.Var`) of controller ports, in ``names`` order.
 
     Parameters
     ----------
     names : sequence of str
         Port names, keys of :data:`PORT_DOC`.
     interval : bool
-        True for commands held over [t_k, t_{k+1}) (SPEC §7).
+        True for commands held over [t_k, t_{k+1})
+        (docs/timing.md#interval-and-instant-outputs).
     """
     from fmu_base.ports import real_var
 
@@ -213,7 +216,9 @@ class NominalModel(Parameters):
 
 
 def accel_to_command(ax, ay, az, psid, m_nom, g, t_min, tilt_max):
-    """(T, φd, θd) for a desired world acceleration ``a``, gravity fed forward (SPEC §4).
+    """(T, φd, θd) for a desired world acceleration ``a``, gravity fed forward.
+
+    docs/controllers.md#thrust-and-angle-extraction:
 
     u1 = m_nom·(a + [0, 0, g]), then :func:`thrust_and_angles`.
     """
@@ -239,7 +244,7 @@ class NominalPositionLaw:
         self.t_min = 0.1 * self.m_nom * self.g
 
     def initial_outputs(self, t0):
-        """Hover thrust, level attitude (SPEC §7): (m_nom·g, 0, 0)."""
+        """Hover thrust, level attitude: (m_nom·g, 0, 0) (docs/controllers.md#commands-at-t0)."""
         return (self.m_nom * self.g, 0.0, 0.0)
 
     def command(self, ax, ay, az, psid):

@@ -1,4 +1,6 @@
-"""Model-free iterative sliding-mode attitude controller, eq. (33) (SPEC §5).
+"""Model-free iterative sliding-mode attitude controller, eq. (33).
+
+docs/controllers.md#mfismc-control-law.
 
 With x_l = [phi, theta, psi, p, q, r] (measured), the set-points
 x3d = [phid_f, thetad_f, psid] (phid and thetad through the tracking
@@ -16,7 +18,7 @@ that Algorithm 1 identifies; their shipped defaults live in
 G^-1 is computed once, at construction; a G with condition number above
 :data:`COND_MAX` (or singular, or not finite) is refused.
 
-Timing (SPEC §7): ``step(t, h, u)`` computes M from the inputs at t and the
+Timing (docs/timing.md#controllers): ``step(t, h, u)`` computes M from the inputs at t and the
 differentiator at t, then advances the differentiator over h.
 """
 
@@ -91,7 +93,7 @@ G_DEFAULT_MATRIX = _flat(_DEFAULTS["G"])
 
 @dataclass(frozen=True)
 class MFISMCParams(Parameters):
-    """Parameters of the attitude MFISMC (SPEC §5, §9; paper §4 gains).
+    """Parameters of the attitude MFISMC (names: docs/ports.md#parameter-names; paper §4 gains).
 
     ``F1`` is 3 x 6 and ``G`` 3 x 3, both flat and row major (FMI names
     ``F1[1,1]`` ... ``F1[3,6]``, ``G[1,1]`` ... ``G[3,3]``).
@@ -163,7 +165,7 @@ class MFISMCLaw:
     """
 
     INPUTS = ATTITUDE_INPUTS
-    #: SPEC §9 outputs, then the filtered set-points at t used for M (extra)
+    #: The role's outputs (docs/ports.md), then the filtered set-points at t used for M (extra)
     OUTPUTS = (*ATTITUDE_OUTPUTS, "phid_f", "thetad_f", "dphid_f", "dthetad_f")
 
     def __init__(self, params: MFISMCParams):

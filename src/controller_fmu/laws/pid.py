@@ -1,17 +1,19 @@
 """PID baselines: the position PID with anti-windup and the paper's cascade attitude PID.
 
-Both keep the law contract of :mod:`fmu_base.slave` and the SPEC §7 timing: ``step``
-computes the command from the inputs and the internal state at t, then advances the
-internal states over h by explicit Euler with those inputs.
+Both keep the law contract of :mod:`fmu_base.slave` and the timing of
+docs/timing.md#controllers: ``step`` computes the command from the inputs and the
+internal state at t, then advances the internal states over h by explicit Euler with
+those inputs.
 
-Position PID (SPEC §6, the paper gives no gains)
+Position PID (docs/controllers.md#position-pid, the paper gives no gains)
     Per world axis i, with e = xd − x and ė = ẋd − ẋ,
 
         a_i = ẍd_i + kp_i·e_i + kd_i·ė_i + q_i,      q̇_i = ki_i·e_i,
 
     q_i = ki_i·∫e_i being the integral term in m/s² (stored as such, so that ``i_max``
     is an acceleration authority and ``ki = 0`` needs no special case). Then
-    u1 = m_nom·(a + [0, 0, g]) and (T, φd, θd) by SPEC §4.
+    u1 = m_nom·(a + [0, 0, g]) and (T, φd, θd) by
+    docs/controllers.md#thrust-and-angle-extraction.
 
     Anti-windup, two layers:
 
@@ -22,13 +24,13 @@ Position PID (SPEC §6, the paper gives no gains)
       axis when T was raised to T_min = 0.1·m_nom·g.
 
     Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
-    (``quadfmu tune-baselines``, SPEC §6; see :func:`load_baseline_gains`). The tuning
-    starts from hand-picked placeholders (``orchestrator.experiments.tune_baselines.
-    PLACEHOLDERS``), which place the three closed-loop poles of each axis' error
-    dynamics (s³ + kd s² + kp s + ki, the double integrator with the nominal model) at
-    −ω: kd = 3ω, kp = 3ω², ki = ω³, with ω = 2 rad/s for x, y (well below the attitude
-    loop's ≈ 9 rad/s, as x, y act through the tilt) and ω = 3 rad/s for z (acts directly
-    through T).
+    (``quadfmu tune-baselines``, docs/experiments.md#baseline-tuning; see
+    :func:`load_baseline_gains`). The tuning starts from hand-picked placeholders
+    (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``), which place the three
+    closed-loop poles of each axis' error dynamics (s³ + kd s² + kp s + ki, the double
+    integrator with the nominal model) at −ω: kd = 3ω, kp = 3ω², ki = ω³, with ω = 2
+    rad/s for x, y (well below the attitude loop's ≈ 9 rad/s, as x, y act through the
+    tilt) and ω = 3 rad/s for z (acts directly through T).
 
 Attitude PID (paper §4, the comparison of Figs. 5–7)
     Angle loop (per axis, on the raw set-points φd, θd, ψd):
@@ -252,7 +254,7 @@ class AttitudePIDLaw:
         self.started = False
 
     def initial_outputs(self, t0):
-        """No torque at t0 (SPEC §7)."""
+        """No torque at t0 (docs/controllers.md#commands-at-t0)."""
         return (0.0, 0.0, 0.0)
 
     def step(self, t, h, u):

@@ -1,13 +1,13 @@
 """Gaussian RBF network of the position controller and its adaptation, eqs. (11)-(12), (22)-(24).
 
 The network estimates the lumped unknown acceleration F (d1, drag, mass error)
-of SPEC §4:
+of docs/controllers.md#rbf-network:
 
     Phi_j = exp(-||xbar - c_j||^2 / rho_j^2),     Fhat = W^T Phi,
 
 with ``W`` (n x 3), ``c`` (n x n_in), ``rho`` (n). With ``tau = tanh(a2 s1)``
 (3-vector) and ``g = W tau`` (n-vector), the adaptation laws with the signs
-SPEC §4 fixes (the paper's d/dx read as d/dt, ``a = ... + Fhat``) are
+docs/controllers.md#adaptation-laws fixes (the paper's d/dx read as d/dt, ``a = ... + Fhat``) are
 
     dW_ji/dt   = a4 Phi_j tau_i                                   (22)
     dc_jk/dt   = a5 g_j dPhi_j/dc_jk  = a5 g_j Phi_j 2 (xbar_k - c_jk) / rho_j^2   (23)
@@ -43,7 +43,7 @@ PRESETS = {PRESET_PAPER: "paper", PRESET_ACTIVE: "active"}
 
 
 def draw_initial(n_neurons: int, n_inputs: int, preset: int, seed: int, rho_min: float):
-    """Seeded initial network of a preset (SPEC §4).
+    """Seeded initial network of a preset (docs/controllers.md#presets).
 
     One ``numpy.random.default_rng(seed)`` draws, in this order, the centres
     ``c`` (uniform [-1, 1], shape n x n_in), the widths ``rho`` and, for the
@@ -111,7 +111,7 @@ class RBFNet:
     -----
     :meth:`estimate` keeps Phi and the offsets xbar - c_j of its call;
     :meth:`adapt` uses them, so call ``estimate`` then ``adapt`` with the same
-    state (the controller does, SPEC §7 timing).
+    state (the controller does, docs/timing.md#controllers).
     """
 
     def __init__(self, W, c, rho, rho_min: float):

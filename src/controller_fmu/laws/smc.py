@@ -1,4 +1,6 @@
-"""Conventional position sliding-mode control (SMC) baseline (SPEC §6).
+"""Conventional position sliding-mode control (SMC) baseline.
+
+docs/controllers.md#conventional-smc.
 
 Per world axis, with e = xd − x, ė = ẋd − ẋ and the nominal model ẍ = a:
 
@@ -11,9 +13,10 @@ finite time when k > |δ|; on the surface e decays as e^(−λt). Inside the lay
 linear: a PD with kd = λ + k/φ_b, kp = λ·k/φ_b, error poles −λ and −k/φ_b.
 
 Linear surface, no state constraint (no sat_L, no gate H) and no RBFNN: the proposed
-controller of SPEC §4 without its additions. Default gains are the tuned ones of
-``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``, SPEC §6). The
-tuning starts from hand-picked placeholders
+controller (docs/controllers.md#proposed-position-controller) without its additions.
+Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
+(``quadfmu tune-baselines``, docs/experiments.md#baseline-tuning). The tuning starts
+from hand-picked placeholders
 (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): λ = 2, k = 1.5 m/s²,
 φ_b = 0.5 m/s for x, y (poles −2, −3) and λ = 3, k = 3 m/s², φ_b = 0.3 m/s for z (poles
 −3, −10); k is two orders above the paper's d1 amplitudes. x, y act through the attitude

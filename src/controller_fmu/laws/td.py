@@ -1,4 +1,6 @@
-"""Linear second-order tracking differentiator (SPEC §5).
+"""Linear second-order tracking differentiator.
+
+docs/controllers.md#tracking-differentiator.
 
     ddx = -r^2 (x - v) - 2 r dx
 
@@ -7,7 +9,7 @@ smooth copy x of the input v together with its rate dx and acceleration ddx.
 Explicit Euler over the step h; stable for h r < 2 (the Euler map has the
 double eigenvalue 1 - h r).
 
-Timing (SPEC §7): :meth:`TD2.step` returns (x, dx, ddx) at t, ddx evaluated
+Timing (docs/timing.md#controllers): :meth:`TD2.step` returns (x, dx, ddx) at t, ddx evaluated
 with the input at t, then advances (x, dx) to t + h. The filter starts at its
 first input at rest: x = v, dx = 0, so its first acceleration is 0 too.
 """
