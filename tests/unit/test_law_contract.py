@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import ast
 import importlib
 import inspect
 import json
+import textwrap
 
 import pytest
 
@@ -45,3 +47,26 @@ def test_law_keeps_the_contract_on_a_step(spec):
     twin = _fmu_and_law(spec)[1]
     twin.set_state(state)
     assert list(twin.step(1e-3, 1e-3, u)) == list(law.step(1e-3, 1e-3, u))
+
+
+def _unpacks_of_u(func):
+    """Target names of every ``a, b, ... = u`` in the source of ``func``."""
+    tree = ast.parse(textwrap.dedent(inspect.getsource(func)))
+    return [
+        [t.id for t in node.targets[0].elts]
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Assign)
+        and isinstance(node.value, ast.Name)
+        and node.value.id == "u"
+        and isinstance(node.targets[0], ast.Tuple)
+    ]
+
+
+@pytest.mark.parametrize("spec", FMUS, ids=lambda s: s.name)
+def test_a_law_that_unpacks_its_inputs_names_them_in_port_order(spec):
+    """Laws read u by name: an unpacking ``xd, ..., vz = u`` lists exactly the port table."""
+    _, law = _fmu_and_law(spec)
+    for names in _unpacks_of_u(type(law).step):
+        assert len(names) == len(law.INPUTS)
+        for got, port in zip(names, law.INPUTS, strict=True):
+            assert got in ("_", port), (got, port)
