@@ -18,7 +18,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from controller_fmu.attitude_pid import AttitudePID
-from controller_fmu.laws import backstepping, pid, smc
+from controller_fmu.laws import backstepping, common, pid, smc
 from controller_fmu.laws.common import ATTITUDE_INPUTS, POSITION_INPUTS
 from controller_fmu.position_bs import PositionBS
 from controller_fmu.position_pid import PositionPID
@@ -306,7 +306,7 @@ PARAM_CLASSES = {"pid": pid.PositionPIDParams, "bs": backstepping.PositionBSPara
 
 @pytest.mark.parametrize("law", sorted(PARAM_CLASSES))
 def test_default_gains_are_the_committed_file(law):
-    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    data = json.loads(common.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
     gains = data["gains"][law]
     defaults = {f.name: f.default for f in fields(PARAM_CLASSES[law])}
     assert set(gains) == set(PLACEHOLDERS[law])  # the file holds every gain, nothing else
@@ -316,7 +316,7 @@ def test_default_gains_are_the_committed_file(law):
 
 def test_gains_file_is_never_a_detuning():
     """The committed file records its tuning: no baseline scored worse than its placeholders."""
-    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    data = json.loads(common.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
     for law, s in data.get("tuning", {}).items():
         if s["choice"] == "tuned":
             assert s["J_tuned"] < s["J_placeholder"], law
@@ -336,22 +336,22 @@ def test_gains_file_is_never_a_detuning():
     ],
 )
 def test_gains_file_errors_name_the_problem(tmp_path, edit, match):
-    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    data = json.loads(common.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
     edit(data)
     p = tmp_path / "gains.json"
     p.write_text(json.dumps(data))
     with pytest.raises(ValueError, match=match):
-        pid.load_baseline_gains("bs", backstepping.GAIN_FIELDS, p)
+        common.load_baseline_gains("bs", backstepping.GAIN_FIELDS, p)
 
 
 def test_gains_file_rejects_non_finite(tmp_path):
-    data = json.loads(pid.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
+    data = json.loads(common.BASELINE_GAINS_PATH.read_text(encoding="utf-8"))
     data["gains"]["smc"]["k_z"] = float("inf")
     p = tmp_path / "gains.json"
     p.write_text(json.dumps(data))  # JSON 'Infinity'
     with pytest.raises(ValueError, match=r"smc\.k_z=inf is not a finite number"):
-        pid.load_baseline_gains("smc", smc.GAIN_FIELDS, p)
-    assert pid.load_baseline_gains("pid", pid.GAIN_FIELDS, p) == {
+        common.load_baseline_gains("smc", smc.GAIN_FIELDS, p)
+    assert common.load_baseline_gains("pid", pid.GAIN_FIELDS, p) == {
         k: float(v) for k, v in data["gains"]["pid"].items()}
 
 
@@ -504,5 +504,5 @@ def test_gains_file_text_is_deterministic_and_loadable(tmp_path):
     assert a == tb.gains_file_text(dict(PLACEHOLDERS), dict(summary), opts)
     p = tmp_path / "g.json"
     p.write_text(a)
-    assert pid.load_baseline_gains("smc", smc.GAIN_FIELDS, p) == PLACEHOLDERS["smc"]
+    assert common.load_baseline_gains("smc", smc.GAIN_FIELDS, p) == PLACEHOLDERS["smc"]
     assert json.loads(a)["tuning"] == summary

@@ -6,8 +6,10 @@ magnitude per call.
 
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 from fmu_base.params import Parameters, check_positive, invalid
 
@@ -188,6 +190,56 @@ def axis_triple(obj, prefix, axes=AXES_XYZ):
 def axis_names(prefix, axes=AXES_XYZ):
     """Field names ``prefix_<axis>``, for validation calls."""
     return tuple(f"{prefix}_{a}" for a in axes)
+
+
+#: The one file of the position baselines' default gains (written by
+#: ``quadfmu tune-baselines --update-defaults``, bundled into every FMU).
+BASELINE_GAINS_PATH = Path(__file__).resolve().parent.parent / "data" / "baseline_gains.json"
+
+
+def load_baseline_gains(law: str, names, path=None) -> dict:
+    """Default gains of one position baseline from :data:`BASELINE_GAINS_PATH`.
+
+    Parameters
+    ----------
+    law : {"pid", "bs", "smc"}
+        Key of the baseline in the file.
+    names : sequence of str
+        The gain fields the law expects; the file must give exactly these.
+    path : str or pathlib.Path, optional
+        Another file of the same layout (default :data:`BASELINE_GAINS_PATH`).
+
+    Returns
+    -------
+    dict
+        ``{name: float}`` in ``names`` order.
+
+    Raises
+    ------
+    ValueError
+        When the law is missing, a gain is missing or unknown, or a value is not a
+        finite number.
+    """
+    path = BASELINE_GAINS_PATH if path is None else Path(path)
+    with open(path, encoding="utf-8") as f:
+        data = json.load(f)
+    gains = data.get("gains", {}).get(law)
+    if not isinstance(gains, dict):
+        raise ValueError(f"{path}: no gains for the position baseline {law!r}")
+    missing = [n for n in names if n not in gains]
+    extra = sorted(set(gains) - set(names))
+    if missing or extra:
+        raise ValueError(
+            f"{path}: gains of {law!r} must be exactly {', '.join(names)}"
+            f" (missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'})"
+        )
+    out = {}
+    for n in names:
+        v = gains[n]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{path}: gain {law}.{n}={v!r} is not a finite number")
+        out[n] = float(v)
+    return out
 
 
 @dataclass(frozen=True)

@@ -51,10 +51,8 @@ Attitude PID (paper §4, the comparison of Figs. 5–7)
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 from fmu_base.params import Parameters, check_flag, check_positive, params_from
 
@@ -67,59 +65,10 @@ from .common import (
     NominalPositionLaw,
     axis_names,
     axis_triple,
+    load_baseline_gains,
 )
 
 TWO_PI = 2.0 * math.pi
-
-#: The one file of the position baselines' default gains (written by
-#: ``quadfmu tune-baselines --update-defaults``, bundled into every FMU).
-BASELINE_GAINS_PATH = Path(__file__).resolve().parent.parent / "data" / "baseline_gains.json"
-
-
-def load_baseline_gains(law: str, names, path=None) -> dict:
-    """Default gains of one position baseline from :data:`BASELINE_GAINS_PATH`.
-
-    Parameters
-    ----------
-    law : {"pid", "bs", "smc"}
-        Key of the baseline in the file.
-    names : sequence of str
-        The gain fields the law expects; the file must give exactly these.
-    path : str or pathlib.Path, optional
-        Another file of the same layout (default :data:`BASELINE_GAINS_PATH`).
-
-    Returns
-    -------
-    dict
-        ``{name: float}`` in ``names`` order.
-
-    Raises
-    ------
-    ValueError
-        When the law is missing, a gain is missing or unknown, or a value is not a
-        finite number.
-    """
-    path = BASELINE_GAINS_PATH if path is None else Path(path)
-    with open(path, encoding="utf-8") as f:
-        data = json.load(f)
-    gains = data.get("gains", {}).get(law)
-    if not isinstance(gains, dict):
-        raise ValueError(f"{path}: no gains for the position baseline {law!r}")
-    missing = [n for n in names if n not in gains]
-    extra = sorted(set(gains) - set(names))
-    if missing or extra:
-        raise ValueError(
-            f"{path}: gains of {law!r} must be exactly {', '.join(names)}"
-            f" (missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'})"
-        )
-    out = {}
-    for n in names:
-        v = gains[n]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"{path}: gain {law}.{n}={v!r} is not a finite number")
-        out[n] = float(v)
-    return out
-
 
 #: the gain fields of the position PID in ``baseline_gains.json``
 GAIN_FIELDS = (
@@ -133,7 +82,7 @@ _DEFAULT_GAINS = load_baseline_gains("pid", GAIN_FIELDS)
 class PositionPIDParams(NominalModel):
     """Gains and nominal model of the position PID (see the module docstring).
 
-    The gain defaults are read from :data:`BASELINE_GAINS_PATH` at import; ``m_nom``,
+    The gain defaults are read from ``baseline_gains.json`` at import; ``m_nom``,
     ``g`` and ``tilt_max`` come from :class:`NominalModel`.
     """
 

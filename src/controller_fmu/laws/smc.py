@@ -32,8 +32,13 @@ from dataclasses import dataclass
 
 from fmu_base.params import check_positive, params_from
 
-from .common import NominalModel, NominalPositionLaw, axis_names, axis_triple
-from .pid import load_baseline_gains
+from .common import (
+    NominalModel,
+    NominalPositionLaw,
+    axis_names,
+    axis_triple,
+    load_baseline_gains,
+)
 
 #: the gain fields of this law in ``baseline_gains.json``
 GAIN_FIELDS = (
