@@ -1,4 +1,6 @@
-"""Quadrotor rigid-body dynamics of An, Zhou & Wang (2024), eqs. (1)-(5), in SPEC §1-§2 axes.
+"""Quadrotor rigid-body dynamics of An, Zhou & Wang (2024), eqs. (1)-(5), in our axes.
+
+Model: docs/model.md (frames: docs/model.md#frames-and-conventions).
 
 World frame W: x, y horizontal, z up. Body frame B: x forward, y left, z up along
 the thrust. Euler angles ZYX, ``R = Rz(psi) Ry(theta) Rx(phi)`` maps body to world.
@@ -12,10 +14,10 @@ State (12 floats) ``s = [x, y, z, u, v, w, phi, theta, psi, p, q, r]``::
 
 with ``d1(t) = amp * sin(d1_freq t + d1_phase)`` in body axes and ``d2`` constant.
 
-Actuation (SPEC §2): the commanded thrust and torques become squared rotor
-speeds through the inverse of the allocation matrix ``A`` of eq. (4); each
-``w_i^2`` is clipped to ``[0, w_max^2]`` and the plant applies what the clipped
-speeds give. Rotor 1 sits at -x (rear), 2 at -y (right), 3 at +x (front), 4 at
+Actuation (docs/model.md#rotor-allocation-and-saturation): the commanded thrust and
+torques become squared rotor speeds through the inverse of the allocation matrix ``A``
+of eq. (4); each ``w_i^2`` is clipped to ``[0, w_max^2]`` and the plant applies what the
+clipped speeds give. Rotor 1 sits at -x (rear), 2 at -y (right), 3 at +x (front), 4 at
 +y (left); 1 and 3 spin counter-clockwise seen from above, 2 and 4 clockwise.
 
 Plain Python floats throughout the hot path: for 3-vectors they are about ten
@@ -26,12 +28,12 @@ contract of :mod:`fmu_base.slave`.
 from __future__ import annotations
 
 import math
-import numbers
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from math import cos, exp, sin, sqrt
 
 import numpy as np
 
+from fmu_base.params import Parameters, check_positive, invalid
 from fmu_base.slave import StepError
 
 #: Internal RK4 step bound used when ``n_substeps = 0`` (auto).
@@ -42,13 +44,16 @@ THETA_LIMIT = 1.4
 POSITION_LIMIT = 1e3
 
 STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
-
-_INTEGER_FIELDS = ("n_substeps", "seed")
+#: Std of the measurement noise on the attitude in the paper's noisy case (Fig. 7: variance
+#: 2.5e-5 rad^2), rad: the one source of this value for every experiment that turns the
+#: noise on (the plant's own default ``noise_std`` is 0, off); docs/model.md, "Measurement
+#: noise".
+PAPER_NOISE_STD = 0.005
 
 
 @dataclass(frozen=True)
-class PlantParams:
-    """Plant parameters, SPEC §9 names; defaults are the paper's scenario (Table 1, §4).
+class PlantParams(Parameters):
+    """Plant parameters; defaults are the paper's scenario (Table 1, §4; docs/model.md#parameters).
 
     Parameters
     ----------
@@ -64,7 +69,7 @@ class PlantParams:
         Principal moments of inertia, kg.m^2 (> 0).
     Dx, Dy, Dz : float
         Air drag coefficients, N.s^2/m^2 (>= 0), world axes: force ``-D v|v|``.
-        The paper gives none; default 0.01 (SPEC §2).
+        The paper gives none; default 0.01 (docs/model.md#drag).
     w_max : float
         Maximum rotor speed, rad/s (> 0).
     g : float
@@ -93,7 +98,8 @@ class PlantParams:
     d2x, d2y, d2z : float
         Constant angular-acceleration disturbance d2, rad/s^2.
     noise_std : float
-        Std of the Gaussian noise on the measured attitude, rad (>= 0; 0 = off).
+        Std of the Gaussian noise on the measured attitude, rad (>= 0; 0 = off, the
+        default); the paper's noisy case is :data:`PAPER_NOISE_STD`.
     noise_std_rate : float
         Std of the Gaussian noise on the measured rates, rad/s (>= 0; 0 = off).
     seed : int
@@ -138,35 +144,22 @@ class PlantParams:
     noise_std_rate: float = 0.0
     seed: int = 0
 
-    def __post_init__(self):
-        for f in fields(self):
-            v = getattr(self, f.name)
-            if f.name in _INTEGER_FIELDS:
-                if isinstance(v, bool) or not isinstance(v, numbers.Integral):
-                    _bad(f.name, v, "it must be an integer")
-                object.__setattr__(self, f.name, int(v))
-            else:
-                if isinstance(v, bool) or not isinstance(v, numbers.Real):
-                    _bad(f.name, v, "it must be a real number")
-                v = float(v)
-                if not math.isfinite(v):
-                    _bad(f.name, v, "it must be finite")
-                object.__setattr__(self, f.name, v)
-        for n in ("m", "b", "k", "l", "Jx", "Jy", "Jz", "w_max"):
-            if getattr(self, n) <= 0.0:
-                _bad(n, getattr(self, n), "it must be finite and > 0")
-        for n in ("Dx", "Dy", "Dz", "g", "tau_motor", "noise_std", "noise_std_rate"):
-            if getattr(self, n) < 0.0:
-                _bad(n, getattr(self, n), "it must be finite and >= 0")
+    def validate(self):
+        """Signs and ranges (coercion and finiteness: :class:`fmu_base.params.Parameters`)."""
+        check_positive(self, "m", "b", "k", "l", "Jx", "Jy", "Jz", "w_max")
+        check_positive(
+            self, "Dx", "Dy", "Dz", "g", "tau_motor", "noise_std", "noise_std_rate",
+            allow_zero=True,
+        )  # fmt: skip
         if self.n_substeps < 0:
-            _bad("n_substeps", self.n_substeps, "it must be >= 0 (0 = auto)")
+            raise invalid("n_substeps", self.n_substeps, "it must be >= 0 (0 = auto)")
         if not 0 <= self.seed < 2**31:
-            _bad("seed", self.seed, "it must be an integer in [0, 2^31 - 1]")
+            raise invalid("seed", self.seed, "it must be an integer in [0, 2^31 - 1]")
         if abs(self.theta0) >= THETA_LIMIT:
-            _bad("theta0", self.theta0, f"|theta0| must be < {THETA_LIMIT} rad")
+            raise invalid("theta0", self.theta0, f"|theta0| must be < {THETA_LIMIT} rad")
         for n in ("x0", "y0", "z0"):
             if abs(getattr(self, n)) > POSITION_LIMIT:
-                _bad(n, getattr(self, n), f"|{n}| must be <= {POSITION_LIMIT:g} m")
+                raise invalid(n, getattr(self, n), f"|{n}| must be <= {POSITION_LIMIT:g} m")
 
     def initial_state(self) -> list[float]:
         """The 12-state vector at t0, in :data:`STATE_NAMES` order."""
@@ -181,17 +174,14 @@ class PlantParams:
         return sqrt(self.m * self.g / (4.0 * self.b))
 
 
-def _bad(name, value, rule):
-    raise ValueError(f"parameter {name}={value!r} is invalid: {rule}")
-
-
 # ---------------------------------------------------------------------------
 # kinematics and actuation
 # ---------------------------------------------------------------------------
 
 
 def rotation(phi: float, theta: float, psi: float):
-    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)`` (SPEC §1).
+    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)``
+    (docs/model.md#euler-angles-and-rotation-matrix).
 
     Parameters
     ----------
@@ -244,7 +234,8 @@ def forward(w2, p: PlantParams):
 
 
 def allocate(T: float, Mx: float, My: float, Mz: float, p: PlantParams):
-    """Invert the allocation, clip each ``w_i^2`` to ``[0, w_max^2]`` (SPEC §2).
+    """Invert the allocation, clip each ``w_i^2`` to ``[0, w_max^2]``
+    (docs/model.md#rotor-allocation-and-saturation).
 
     Parameters
     ----------
@@ -322,7 +313,7 @@ def _rhs_consts(p: PlantParams):
 
 
 def _rhs(s, T, Mx, My, Mz, d1x, d1y, d1z, c, _abs=abs):
-    """Right-hand side of SPEC §2 (hot path: plain floats, everything inlined)."""
+    """Right-hand side (docs/model.md#plant-dynamics); hot path: plain floats, all inlined."""
     _, _, _, u, v, w, phi, th, psi, p, q, r = s
     inv_m, Dx, Dy, Dz, g, ax, ay, az, iJx, iJy, iJz, d2x, d2y, d2z = c
     sf = sin(phi)
@@ -376,7 +367,7 @@ def disturbance_d1(t: float, p: PlantParams):
 
 
 def derivatives(t: float, x, u_act, p: PlantParams):
-    """State derivative of SPEC §2.
+    """State derivative (docs/model.md#plant-dynamics).
 
     Parameters
     ----------

@@ -1,4 +1,6 @@
-"""Position backstepping (BS) baseline on the nominal double integrator (SPEC §6).
+"""Position backstepping (BS) baseline on the nominal double integrator.
+
+docs/controllers.md#backstepping.
 
 Per world axis, the nominal model is ẍ = a (the desired acceleration, realised through
 u1 = m_nom·(a + [0, 0, g]); drag and d1 are unknown to the controller). Backstepping:
@@ -15,7 +17,7 @@ u1 = m_nom·(a + [0, 0, g]); drag and d1 are unknown to the controller). Backste
 In error terms this is a PD with feedforward, a = ẍd + (1 + c1·c2)·e + (c1 + c2)·ė,
 whose error poles are the roots of s² + (c1 + c2)·s + 1 + c1·c2. Default gains are the
 tuned ones of ``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``,
-SPEC §6). The tuning starts from hand-picked placeholders
+docs/experiments.md#baseline-tuning). The tuning starts from hand-picked placeholders
 (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): c1 = c2 = 2 (x, y: poles
 −2 ± i) and c1 = c2 = 3 (z: −3 ± i), the same bandwidths as the PID's placeholders. No
 internal state.
@@ -25,43 +27,40 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fmu_base.params import check_positive, params_from
+
 from .common import (
+    NominalModel,
     NominalPositionLaw,
     axis_names,
     axis_triple,
-    check_finite,
-    check_nominal,
-    check_positive,
-    params_from,
+    load_baseline_gains,
 )
-from .pid import load_baseline_gains
 
 #: the gain fields of this law in ``baseline_gains.json``
 GAIN_FIELDS = ("c1_x", "c1_y", "c1_z", "c2_x", "c2_y", "c2_z")
-_D = load_baseline_gains("bs", GAIN_FIELDS)
+_DEFAULT_GAINS = load_baseline_gains("bs", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
-class PositionBSParams:
+class PositionBSParams(NominalModel):
     """Gains and nominal model of the position backstepping law.
 
-    The gain defaults are read from ``baseline_gains.json`` at import.
+    The gain defaults are read from ``baseline_gains.json`` at import; ``m_nom``, ``g``
+    and ``tilt_max`` come from :class:`NominalModel`.
     """
 
-    c1_x: float = _D["c1_x"]
-    c1_y: float = _D["c1_y"]
-    c1_z: float = _D["c1_z"]
-    c2_x: float = _D["c2_x"]
-    c2_y: float = _D["c2_y"]
-    c2_z: float = _D["c2_z"]
-    m_nom: float = 1.5
-    g: float = 9.81
-    tilt_max: float = 0.5
+    c1_x: float = _DEFAULT_GAINS["c1_x"]
+    c1_y: float = _DEFAULT_GAINS["c1_y"]
+    c1_z: float = _DEFAULT_GAINS["c1_z"]
+    c2_x: float = _DEFAULT_GAINS["c2_x"]
+    c2_y: float = _DEFAULT_GAINS["c2_y"]
+    c2_z: float = _DEFAULT_GAINS["c2_z"]
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """Gain signs, then the nominal model's rules."""
         check_positive(self, *axis_names("c1"), *axis_names("c2"))
-        check_nominal(self)
+        super().validate()
 
 
 class PositionBSLaw(NominalPositionLaw):

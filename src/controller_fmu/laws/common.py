@@ -6,8 +6,12 @@ magnitude per call.
 
 from __future__ import annotations
 
+import json
 import math
-from dataclasses import fields
+from dataclasses import dataclass
+from pathlib import Path
+
+from fmu_base.params import Parameters, check_positive, invalid
 
 G_DEFAULT = 9.81
 
@@ -36,7 +40,9 @@ def clip(x: float, lo: float, hi: float) -> float:
 
 
 def thrust_and_angles(u1x, u1y, u1z, psid, t_min, tilt_max):
-    """Thrust and desired roll/pitch from the world-frame force u1 (SPEC §4).
+    """Thrust and desired roll/pitch from the world-frame force u1.
+
+    docs/controllers.md#thrust-and-angle-extraction:
 
     T = max(|u1|, t_min); phid = asin(clip((u1x sin psid - u1y cos psid)/T, -1, 1));
     thetad = atan2(u1x cos psid + u1y sin psid, u1z); both tilts clipped to
@@ -55,34 +61,11 @@ def thrust_and_angles(u1x, u1y, u1z, psid, t_min, tilt_max):
     return T, clip(phid, -tilt_max, tilt_max), clip(thetad, -tilt_max, tilt_max)
 
 
-def check_positive(obj, *names, allow_zero=False):
-    """Validate dataclass fields; the message names the parameter, its value and the rule."""
-    for n in names:
-        v = getattr(obj, n)
-        vals = v if isinstance(v, tuple) else (v,)
-        for x in vals:
-            if not (isinstance(x, (int, float)) and math.isfinite(x)) or (
-                x < 0 if allow_zero else x <= 0
-            ):
-                rule = ">= 0" if allow_zero else "> 0"
-                raise ValueError(f"parameter {n}={v!r} is invalid: it must be finite and {rule}")
-
-
-def check_finite(obj):
-    """Every float field (and tuple of floats) of a dataclass must be finite."""
-    for f in fields(obj):
-        v = getattr(obj, f.name)
-        vals = v if isinstance(v, tuple) else (v,)
-        for x in vals:
-            if isinstance(x, float) and not math.isfinite(x):
-                raise ValueError(f"parameter {f.name}={v!r} is invalid: it must be finite")
-
-
 # ---------------------------------------------------------------------------
 # Shared by the position and attitude laws (baselines and proposed alike).
 # ---------------------------------------------------------------------------
 
-#: SPEC §9 port orders: every position controller reads these inputs ...
+#: Port orders (docs/ports.md#roles-and-ports): every position controller reads these inputs ...
 POSITION_INPUTS = (
     "xd", "yd", "zd", "vxd", "vyd", "vzd", "axd", "ayd", "azd", "psid", "dpsid", "ddpsid",
     "x", "y", "z", "vx", "vy", "vz",
@@ -96,7 +79,43 @@ ATTITUDE_INPUTS = (
 #: ... and writes these outputs.
 ATTITUDE_OUTPUTS = ("Mx", "My", "Mz")
 
-#: Unit and description of every SPEC §9 controller port, for the FMU declarations.
+
+def _first_of_three(names, first, second, third):
+    """Index of ``first`` in ``names``, checking ``second`` and ``third`` follow it."""
+    i = names.index(first)
+    if names[i : i + 3] != (first, second, third):
+        raise RuntimeError(f"port table {names}: {first} {second} {third} must be consecutive")
+    return i
+
+
+# Where the laws find their inputs, derived once from the port tables above: ``u[REF_X + i]``
+# is the reference position on axis i (x, y, z), and so on. Each group of three is
+# consecutive in x, y, z (or phi, theta, psi) order; the import fails otherwise.
+#: position controllers: reference position xd, yd, zd ...
+REF_X = _first_of_three(POSITION_INPUTS, "xd", "yd", "zd")
+#: ... reference velocity vxd, vyd, vzd ...
+REF_V = _first_of_three(POSITION_INPUTS, "vxd", "vyd", "vzd")
+#: ... reference acceleration axd, ayd, azd ...
+REF_A = _first_of_three(POSITION_INPUTS, "axd", "ayd", "azd")
+#: ... desired yaw psid ...
+REF_PSI = POSITION_INPUTS.index("psid")
+#: ... vehicle position x, y, z ...
+POS_X = _first_of_three(POSITION_INPUTS, "x", "y", "z")
+#: ... and vehicle velocity vx, vy, vz.
+POS_V = _first_of_three(POSITION_INPUTS, "vx", "vy", "vz")
+#: attitude controllers: set-points phid, thetad, psid ...
+ATT_REF = _first_of_three(ATTITUDE_INPUTS, "phid", "thetad", "psid")
+#: ... yaw rate and acceleration set-points dpsid, ddpsid ...
+ATT_DPSI = ATTITUDE_INPUTS.index("dpsid")
+ATT_DDPSI = ATTITUDE_INPUTS.index("ddpsid")
+#: ... measured attitude phi, theta, psi and body rates p, q, r (x_l = u[ATT_XL])
+ATT_X = _first_of_three(ATTITUDE_INPUTS, "phi", "theta", "psi")
+ATT_W = _first_of_three(ATTITUDE_INPUTS, "p", "q", "r")
+if ATT_W != ATT_X + 3:
+    raise RuntimeError(f"port table {ATTITUDE_INPUTS}: the rates must follow the angles")
+ATT_XL = slice(ATT_X, ATT_X + 6)
+
+#: Unit and description of every controller port (docs/ports.md), for the FMU declarations.
 PORT_DOC = {
     "xd": ("m", "desired world x position"),
     "yd": ("m", "desired world y position"),
@@ -136,32 +155,19 @@ AXES_RATE = ("p", "q", "r")
 
 
 def port_vars(names, interval=False):
-    """FMU declarations (:class:`fmu_base.ports.Var`) of SPEC §9 ports, in ``names`` order.
+    """FMU declarations (:class:`fmu_base.ports.Var`) of controller ports, in ``names`` order.
 
     Parameters
     ----------
     names : sequence of str
         Port names, keys of :data:`PORT_DOC`.
     interval : bool
-        True for commands held over [t_k, t_{k+1}) (SPEC §7).
+        True for commands held over [t_k, t_{k+1})
+        (docs/timing.md#interval-and-instant-outputs).
     """
-    from fmu_base.ports import R
+    from fmu_base.ports import real_var
 
-    return tuple(R(n, *PORT_DOC[n], interval=interval) for n in names)
-
-
-def param_var(cls, name, unit, description):
-    """Declare the dataclass field ``cls.name`` as an FMU parameter; the start is its default.
-
-    Integer fields become FMI Integers. Keeping the default in the dataclass only means no
-    value is spelled twice.
-    """
-    from fmu_base.ports import I, R
-
-    default = {f.name: f.default for f in fields(cls)}[name]
-    if isinstance(default, int) and not isinstance(default, bool):
-        return I(name, description, default, unit)
-    return R(name, unit, description, float(default))
+    return tuple(real_var(n, *PORT_DOC[n], interval=interval) for n in names)
 
 
 def axis_param_vars(cls, prefix, unit, description, axes=AXES_XYZ):
@@ -169,7 +175,11 @@ def axis_param_vars(cls, prefix, unit, description, axes=AXES_XYZ):
 
     ``description`` may contain ``{axis}``, replaced by the axis name.
     """
-    return tuple(param_var(cls, f"{prefix}_{a}", unit, description.format(axis=a)) for a in axes)
+    from fmu_base.ports import parameter_var
+
+    return tuple(
+        parameter_var(cls, f"{prefix}_{a}", unit, description.format(axis=a)) for a in axes
+    )
 
 
 def axis_triple(obj, prefix, axes=AXES_XYZ):
@@ -182,41 +192,85 @@ def axis_names(prefix, axes=AXES_XYZ):
     return tuple(f"{prefix}_{a}" for a in axes)
 
 
-def params_from(cls, params):
-    """Build the parameter dataclass ``cls`` from an FMU parameter dict.
+#: The one file of the position baselines' default gains (written by
+#: ``quadfmu tune-baselines --update-defaults``, bundled into every FMU).
+BASELINE_GAINS_PATH = Path(__file__).resolve().parent.parent / "data" / "baseline_gains.json"
+
+
+def load_baseline_gains(law: str, names, path=None) -> dict:
+    """Default gains of one position baseline from :data:`BASELINE_GAINS_PATH`.
+
+    Parameters
+    ----------
+    law : {"pid", "bs", "smc"}
+        Key of the baseline in the file.
+    names : sequence of str
+        The gain fields the law expects; the file must give exactly these.
+    path : str or pathlib.Path, optional
+        Another file of the same layout (default :data:`BASELINE_GAINS_PATH`).
+
+    Returns
+    -------
+    dict
+        ``{name: float}`` in ``names`` order.
 
     Raises
     ------
     ValueError
-        naming any parameter ``cls`` does not know.
+        When the law is missing, a gain is missing or unknown, or a value is not a
+        finite number.
     """
-    known = {f.name for f in fields(cls)}
-    unknown = sorted(set(params) - known)
-    if unknown:
+    path = BASELINE_GAINS_PATH if path is None else Path(path)
+    with open(path, encoding="utf-8") as f:
+        data = json.load(f)
+    gains = data.get("gains", {}).get(law)
+    if not isinstance(gains, dict):
+        raise ValueError(f"{path}: no gains for the position baseline {law!r}")
+    missing = [n for n in names if n not in gains]
+    extra = sorted(set(gains) - set(names))
+    if missing or extra:
         raise ValueError(
-            f"unknown parameter(s) {', '.join(unknown)} for {cls.__name__}: "
-            f"the known ones are {', '.join(sorted(known))}"
+            f"{path}: gains of {law!r} must be exactly {', '.join(names)}"
+            f" (missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'})"
         )
-    return cls(**params)
-
-
-def check_nominal(obj):
-    """Validate the fields every position controller has: ``m_nom``, ``g``, ``tilt_max``."""
-    check_positive(obj, "m_nom", "g", "tilt_max")
-    if not obj.tilt_max < 0.5 * math.pi:
-        raise ValueError(f"parameter tilt_max={obj.tilt_max!r} is invalid: it must be < pi/2 rad")
-
-
-def check_flag(obj, *names):
-    """Integer 0/1 switches: the message names the parameter, its value and the rule."""
+    out = {}
     for n in names:
-        v = getattr(obj, n)
-        if v not in (0, 1):
-            raise ValueError(f"parameter {n}={v!r} is invalid: it must be the integer 0 or 1")
+        v = gains[n]
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise ValueError(f"{path}: gain {law}.{n}={v!r} is not a finite number")
+        out[n] = float(v)
+    return out
+
+
+@dataclass(frozen=True)
+class NominalModel(Parameters):
+    """The vehicle model every position controller knows; base of their parameter classes.
+
+    Parameters
+    ----------
+    m_nom : float
+        Vehicle mass known to the controller, kg (> 0); the paper's 1.5 kg.
+    g : float
+        Gravitational acceleration fed forward, m/s^2 (> 0).
+    tilt_max : float
+        Limit of the desired roll and pitch angles, rad, in (0, pi/2).
+    """
+
+    m_nom: float = 1.5
+    g: float = G_DEFAULT
+    tilt_max: float = 0.5
+
+    def validate(self):
+        """``m_nom``, ``g`` > 0 and 0 < ``tilt_max`` < pi/2; subclasses extend it."""
+        check_positive(self, "m_nom", "g", "tilt_max")
+        if not self.tilt_max < 0.5 * math.pi:
+            raise invalid("tilt_max", self.tilt_max, "it must be < pi/2 rad")
 
 
 def accel_to_command(ax, ay, az, psid, m_nom, g, t_min, tilt_max):
-    """(T, φd, θd) for a desired world acceleration ``a``, gravity fed forward (SPEC §4).
+    """(T, φd, θd) for a desired world acceleration ``a``, gravity fed forward.
+
+    docs/controllers.md#thrust-and-angle-extraction:
 
     u1 = m_nom·(a + [0, 0, g]), then :func:`thrust_and_angles`.
     """
@@ -226,9 +280,9 @@ def accel_to_command(ax, ay, az, psid, m_nom, g, t_min, tilt_max):
 class NominalPositionLaw:
     """Base of the position baselines: a desired acceleration on the nominal model.
 
-    Subclasses set ``self.params`` through ``__init__`` here and implement ``step``; they
-    call :meth:`command` with their desired world acceleration. Laws without internal
-    state inherit the (empty) :meth:`get_state` / :meth:`set_state`.
+    Subclasses set ``self.params`` (a :class:`NominalModel`) through ``__init__`` here and
+    implement ``step``; they call :meth:`command` with their desired world acceleration.
+    Laws without internal state inherit the (empty) :meth:`get_state` / :meth:`set_state`.
     """
 
     INPUTS = POSITION_INPUTS
@@ -242,7 +296,7 @@ class NominalPositionLaw:
         self.t_min = 0.1 * self.m_nom * self.g
 
     def initial_outputs(self, t0):
-        """Hover thrust, level attitude (SPEC §7): (m_nom·g, 0, 0)."""
+        """Hover thrust, level attitude: (m_nom·g, 0, 0) (docs/controllers.md#commands-at-t0)."""
         return (self.m_nom * self.g, 0.0, 0.0)
 
     def command(self, ax, ay, az, psid):

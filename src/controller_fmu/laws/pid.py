@@ -1,17 +1,19 @@
 """PID baselines: the position PID with anti-windup and the paper's cascade attitude PID.
 
-Both keep the law contract of :mod:`fmu_base.slave` and the SPEC §7 timing: ``step``
-computes the command from the inputs and the internal state at t, then advances the
-internal states over h by explicit Euler with those inputs.
+Both keep the law contract of :mod:`fmu_base.slave` and the timing of
+docs/timing.md#controllers: ``step`` computes the command from the inputs and the
+internal state at t, then advances the internal states over h by explicit Euler with
+those inputs.
 
-Position PID (SPEC §6, the paper gives no gains)
+Position PID (docs/controllers.md#position-pid, the paper gives no gains)
     Per world axis i, with e = xd − x and ė = ẋd − ẋ,
 
         a_i = ẍd_i + kp_i·e_i + kd_i·ė_i + q_i,      q̇_i = ki_i·e_i,
 
     q_i = ki_i·∫e_i being the integral term in m/s² (stored as such, so that ``i_max``
     is an acceleration authority and ``ki = 0`` needs no special case). Then
-    u1 = m_nom·(a + [0, 0, g]) and (T, φd, θd) by SPEC §4.
+    u1 = m_nom·(a + [0, 0, g]) and (T, φd, θd) by
+    docs/controllers.md#thrust-and-angle-extraction.
 
     Anti-windup, two layers:
 
@@ -22,13 +24,13 @@ Position PID (SPEC §6, the paper gives no gains)
       axis when T was raised to T_min = 0.1·m_nom·g.
 
     Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
-    (``quadfmu tune-baselines``, SPEC §6; see :func:`load_baseline_gains`). The tuning
-    starts from hand-picked placeholders (``orchestrator.experiments.tune_baselines.
-    PLACEHOLDERS``), which place the three closed-loop poles of each axis' error
-    dynamics (s³ + kd s² + kp s + ki, the double integrator with the nominal model) at
-    −ω: kd = 3ω, kp = 3ω², ki = ω³, with ω = 2 rad/s for x, y (well below the attitude
-    loop's ≈ 9 rad/s, as x, y act through the tilt) and ω = 3 rad/s for z (acts directly
-    through T).
+    (``quadfmu tune-baselines``, docs/experiments.md#baseline-tuning; see
+    :func:`load_baseline_gains`). The tuning starts from hand-picked placeholders
+    (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``), which place the three
+    closed-loop poles of each axis' error dynamics (s³ + kd s² + kp s + ki, the double
+    integrator with the nominal model) at −ω: kd = 3ω, kp = 3ω², ki = ω³, with ω = 2
+    rad/s for x, y (well below the attitude loop's ≈ 9 rad/s, as x, y act through the
+    tilt) and ω = 3 rad/s for z (acts directly through T).
 
 Attitude PID (paper §4, the comparison of Figs. 5–7)
     Angle loop (per axis, on the raw set-points φd, θd, ψd):
@@ -49,114 +51,59 @@ Attitude PID (paper §4, the comparison of Figs. 5–7)
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
+
+from fmu_base.params import Parameters, check_flag, check_positive, params_from
 
 from .common import (
     ATTITUDE_INPUTS,
     ATTITUDE_OUTPUTS,
     AXES_ATT,
     AXES_RATE,
+    NominalModel,
     NominalPositionLaw,
     axis_names,
     axis_triple,
-    check_finite,
-    check_flag,
-    check_nominal,
-    check_positive,
-    params_from,
+    load_baseline_gains,
 )
 
 TWO_PI = 2.0 * math.pi
-
-#: The one file of the position baselines' default gains (written by
-#: ``quadfmu tune-baselines --update-defaults``, bundled into every FMU).
-BASELINE_GAINS_PATH = Path(__file__).resolve().parent.parent / "data" / "baseline_gains.json"
-
-
-def load_baseline_gains(law: str, names, path=None) -> dict:
-    """Default gains of one position baseline from :data:`BASELINE_GAINS_PATH`.
-
-    Parameters
-    ----------
-    law : {"pid", "bs", "smc"}
-        Key of the baseline in the file.
-    names : sequence of str
-        The gain fields the law expects; the file must give exactly these.
-    path : str or pathlib.Path, optional
-        Another file of the same layout (default :data:`BASELINE_GAINS_PATH`).
-
-    Returns
-    -------
-    dict
-        ``{name: float}`` in ``names`` order.
-
-    Raises
-    ------
-    ValueError
-        When the law is missing, a gain is missing or unknown, or a value is not a
-        finite number.
-    """
-    path = BASELINE_GAINS_PATH if path is None else Path(path)
-    with open(path, encoding="utf-8") as f:
-        data = json.load(f)
-    gains = data.get("gains", {}).get(law)
-    if not isinstance(gains, dict):
-        raise ValueError(f"{path}: no gains for the position baseline {law!r}")
-    missing = [n for n in names if n not in gains]
-    extra = sorted(set(gains) - set(names))
-    if missing or extra:
-        raise ValueError(
-            f"{path}: gains of {law!r} must be exactly {', '.join(names)}"
-            f" (missing: {', '.join(missing) or '-'}; unknown: {', '.join(extra) or '-'})"
-        )
-    out = {}
-    for n in names:
-        v = gains[n]
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise ValueError(f"{path}: gain {law}.{n}={v!r} is not a finite number")
-        out[n] = float(v)
-    return out
-
 
 #: the gain fields of the position PID in ``baseline_gains.json``
 GAIN_FIELDS = (
     "kp_x", "kp_y", "kp_z", "kd_x", "kd_y", "kd_z", "ki_x", "ki_y", "ki_z",
     "i_max_x", "i_max_y", "i_max_z",
 )  # fmt: skip
-_D = load_baseline_gains("pid", GAIN_FIELDS)
+_DEFAULT_GAINS = load_baseline_gains("pid", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
-class PositionPIDParams:
+class PositionPIDParams(NominalModel):
     """Gains and nominal model of the position PID (see the module docstring).
 
-    The gain defaults are read from :data:`BASELINE_GAINS_PATH` at import.
+    The gain defaults are read from ``baseline_gains.json`` at import; ``m_nom``,
+    ``g`` and ``tilt_max`` come from :class:`NominalModel`.
     """
 
-    kp_x: float = _D["kp_x"]
-    kp_y: float = _D["kp_y"]
-    kp_z: float = _D["kp_z"]
-    kd_x: float = _D["kd_x"]
-    kd_y: float = _D["kd_y"]
-    kd_z: float = _D["kd_z"]
-    ki_x: float = _D["ki_x"]
-    ki_y: float = _D["ki_y"]
-    ki_z: float = _D["ki_z"]
-    i_max_x: float = _D["i_max_x"]
-    i_max_y: float = _D["i_max_y"]
-    i_max_z: float = _D["i_max_z"]
-    m_nom: float = 1.5
-    g: float = 9.81
-    tilt_max: float = 0.5
+    kp_x: float = _DEFAULT_GAINS["kp_x"]
+    kp_y: float = _DEFAULT_GAINS["kp_y"]
+    kp_z: float = _DEFAULT_GAINS["kp_z"]
+    kd_x: float = _DEFAULT_GAINS["kd_x"]
+    kd_y: float = _DEFAULT_GAINS["kd_y"]
+    kd_z: float = _DEFAULT_GAINS["kd_z"]
+    ki_x: float = _DEFAULT_GAINS["ki_x"]
+    ki_y: float = _DEFAULT_GAINS["ki_y"]
+    ki_z: float = _DEFAULT_GAINS["ki_z"]
+    i_max_x: float = _DEFAULT_GAINS["i_max_x"]
+    i_max_y: float = _DEFAULT_GAINS["i_max_y"]
+    i_max_z: float = _DEFAULT_GAINS["i_max_z"]
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """kp, kd > 0; ki, i_max >= 0; the nominal model's rules."""
         check_positive(self, *axis_names("kp"), *axis_names("kd"))
         check_positive(self, *axis_names("ki"), *axis_names("i_max"), allow_zero=True)
-        check_nominal(self)
+        super().validate()
 
 
 class PositionPIDLaw(NominalPositionLaw):
@@ -206,7 +153,7 @@ def _clamp(v, lim):
 
 
 @dataclass(frozen=True)
-class AttitudePIDParams:
+class AttitudePIDParams(Parameters):
     """Gains of the paper's cascade attitude PID (paper §4 defaults)."""
 
     kp3_phi: float = 7.5
@@ -224,8 +171,8 @@ class AttitudePIDParams:
     deriv_N: float = 100.0
     rate_ff: int = 0
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """kp3, kp4 > 0; kd4, ki4, deriv_N >= 0; rate_ff 0 or 1."""
         check_positive(self, *axis_names("kp3", AXES_ATT), *axis_names("kp4", AXES_RATE))
         check_positive(
             self,
@@ -256,7 +203,7 @@ class AttitudePIDLaw:
         self.started = False
 
     def initial_outputs(self, t0):
-        """No torque at t0 (SPEC §7)."""
+        """No torque at t0 (docs/controllers.md#commands-at-t0)."""
         return (0.0, 0.0, 0.0)
 
     def step(self, t, h, u):

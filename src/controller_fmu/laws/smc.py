@@ -1,4 +1,6 @@
-"""Conventional position sliding-mode control (SMC) baseline (SPEC §6).
+"""Conventional position sliding-mode control (SMC) baseline.
+
+docs/controllers.md#conventional-smc.
 
 Per world axis, with e = xd − x, ė = ẋd − ẋ and the nominal model ẍ = a:
 
@@ -11,9 +13,10 @@ finite time when k > |δ|; on the surface e decays as e^(−λt). Inside the lay
 linear: a PD with kd = λ + k/φ_b, kp = λ·k/φ_b, error poles −λ and −k/φ_b.
 
 Linear surface, no state constraint (no sat_L, no gate H) and no RBFNN: the proposed
-controller of SPEC §4 without its additions. Default gains are the tuned ones of
-``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``, SPEC §6). The
-tuning starts from hand-picked placeholders
+controller (docs/controllers.md#proposed-position-controller) without its additions.
+Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
+(``quadfmu tune-baselines``, docs/experiments.md#baseline-tuning). The tuning starts
+from hand-picked placeholders
 (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): λ = 2, k = 1.5 m/s²,
 φ_b = 0.5 m/s for x, y (poles −2, −3) and λ = 3, k = 3 m/s², φ_b = 0.3 m/s for z (poles
 −3, −10); k is two orders above the paper's d1 amplitudes. x, y act through the attitude
@@ -27,49 +30,46 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from fmu_base.params import check_positive, params_from
+
 from .common import (
+    NominalModel,
     NominalPositionLaw,
     axis_names,
     axis_triple,
-    check_finite,
-    check_nominal,
-    check_positive,
-    params_from,
+    load_baseline_gains,
 )
-from .pid import load_baseline_gains
 
 #: the gain fields of this law in ``baseline_gains.json``
 GAIN_FIELDS = (
     "lam_x", "lam_y", "lam_z", "k_x", "k_y", "k_z", "phi_x", "phi_y", "phi_z",
 )  # fmt: skip
-_D = load_baseline_gains("smc", GAIN_FIELDS)
+_DEFAULT_GAINS = load_baseline_gains("smc", GAIN_FIELDS)
 
 
 @dataclass(frozen=True)
-class PositionSMCParams:
+class PositionSMCParams(NominalModel):
     """Gains and nominal model of the conventional position SMC.
 
-    The gain defaults are read from ``baseline_gains.json`` at import.
+    The gain defaults are read from ``baseline_gains.json`` at import; ``m_nom``, ``g``
+    and ``tilt_max`` come from :class:`NominalModel`.
     """
 
-    lam_x: float = _D["lam_x"]
-    lam_y: float = _D["lam_y"]
-    lam_z: float = _D["lam_z"]
-    k_x: float = _D["k_x"]
-    k_y: float = _D["k_y"]
-    k_z: float = _D["k_z"]
-    phi_x: float = _D["phi_x"]
-    phi_y: float = _D["phi_y"]
-    phi_z: float = _D["phi_z"]
-    m_nom: float = 1.5
-    g: float = 9.81
-    tilt_max: float = 0.5
+    lam_x: float = _DEFAULT_GAINS["lam_x"]
+    lam_y: float = _DEFAULT_GAINS["lam_y"]
+    lam_z: float = _DEFAULT_GAINS["lam_z"]
+    k_x: float = _DEFAULT_GAINS["k_x"]
+    k_y: float = _DEFAULT_GAINS["k_y"]
+    k_z: float = _DEFAULT_GAINS["k_z"]
+    phi_x: float = _DEFAULT_GAINS["phi_x"]
+    phi_y: float = _DEFAULT_GAINS["phi_y"]
+    phi_z: float = _DEFAULT_GAINS["phi_z"]
 
-    def __post_init__(self):
-        check_finite(self)
+    def validate(self):
+        """Gain signs, then the nominal model's rules."""
         check_positive(self, *axis_names("lam"), *axis_names("phi"))
         check_positive(self, *axis_names("k"), allow_zero=True)
-        check_nominal(self)
+        super().validate()
 
 
 class PositionSMCLaw(NominalPositionLaw):
