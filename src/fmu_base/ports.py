@@ -2,7 +2,7 @@
 
 An FMU script lists its inputs, outputs and parameters as tuples of
 :class:`Var`; :class:`fmu_base.slave.QuadSlave` registers them with
-pythonfmu and the build (``orchestrator.build``) reads the same tuples to
+pythonfmu and the build (``orchestrator.fmubuild.build``) reads the same tuples to
 write units and descriptions into modelDescription.xml, so no variable is
 spelled twice.
 

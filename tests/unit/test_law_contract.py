@@ -11,7 +11,7 @@ import textwrap
 import pytest
 
 from fmu_base.slave import Law
-from orchestrator.build import FMUS
+from orchestrator.fmubuild.catalogue import FMUS
 
 METHODS = ("initial_outputs", "step", "get_state", "set_state")
 

@@ -18,7 +18,7 @@ In error terms this is a PD with feedforward, a = ẍd + (1 + c1·c2)·e + (c1 +
 whose error poles are the roots of s² + (c1 + c2)·s + 1 + c1·c2. Default gains are the
 tuned ones of ``controller_fmu/data/baseline_gains.json`` (``quadfmu tune-baselines``,
 docs/experiments.md#baseline-tuning). The tuning starts from hand-picked placeholders
-(``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): c1 = c2 = 2 (x, y: poles
+(``orchestrator.study.tune_baselines.PLACEHOLDERS``): c1 = c2 = 2 (x, y: poles
 −2 ± i) and c1 = c2 = 3 (z: −3 ± i), the same bandwidths as the PID's placeholders. No
 internal state.
 """

@@ -26,7 +26,7 @@ Position PID (docs/controllers.md#position-pid, the paper gives no gains)
     Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
     (``quadfmu tune-baselines``, docs/experiments.md#baseline-tuning; see
     :func:`load_baseline_gains`). The tuning starts from hand-picked placeholders
-    (``orchestrator.experiments.tune_baselines.PLACEHOLDERS``), which place the three
+    (``orchestrator.study.tune_baselines.PLACEHOLDERS``), which place the three
     closed-loop poles of each axis' error dynamics (s³ + kd s² + kp s + ki, the double
     integrator with the nominal model) at −ω: kd = 3ω, kp = 3ω², ki = ω³, with ω = 2
     rad/s for x, y (well below the attitude loop's ≈ 9 rad/s, as x, y act through the

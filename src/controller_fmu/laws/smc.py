@@ -17,7 +17,7 @@ controller (docs/controllers.md#proposed-position-controller) without its additi
 Default gains are the tuned ones of ``controller_fmu/data/baseline_gains.json``
 (``quadfmu tune-baselines``, docs/experiments.md#baseline-tuning). The tuning starts
 from hand-picked placeholders
-(``orchestrator.experiments.tune_baselines.PLACEHOLDERS``): λ = 2, k = 1.5 m/s²,
+(``orchestrator.study.tune_baselines.PLACEHOLDERS``): λ = 2, k = 1.5 m/s²,
 φ_b = 0.5 m/s for x, y (poles −2, −3) and λ = 3, k = 3 m/s², φ_b = 0.3 m/s for z (poles
 −3, −10); k is two orders above the paper's d1 amplitudes. x, y act through the attitude
 loop (≈ 9 rad/s with the attitude PID): a faster x–y pole (−5, with
