@@ -1,4 +1,5 @@
-"""Algorithm 1's regression, stopping rule and loop, without FMI (SPEC §5, §7)."""
+"""Algorithm 1's regression, stopping rule and loop, without FMI (docs/experiments.md,
+Identification; docs/timing.md, The record)."""
 
 from __future__ import annotations
 
@@ -28,7 +29,7 @@ def simulate(F1=F1_TRUE, G=G_TRUE, n=4000, seed=0, plant="plant", saturated_rows
 
     The input switches sign like the MFISMC's sign term (random +-0.05 N m per axis,
     held over each step); row k holds the states at t_k and the input applied over
-    [t_k, t_{k+1}); the last row's interval columns are NaN (SPEC §7).
+    [t_k, t_{k+1}); the last row's interval columns are NaN (docs/timing.md, The record).
     """
     rng = np.random.default_rng(seed)
     x = np.zeros((n + 1, 6))

@@ -1,4 +1,5 @@
-"""SARSA tuning, the parts that need no FMI (SPEC §5; orchestrator/study/sarsa/)."""
+"""SARSA tuning, the parts that need no FMI (docs/experiments.md, SARSA;
+orchestrator/study/sarsa/)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Algorithm 1: model-free identification of the MFISMC's F1 and G (SPEC §5).
+"""Algorithm 1: model-free identification of the MFISMC's F1 and G (docs/experiments.md,
+Identification).
 
 The paper's approximate attitude model is ẋ4 = F1·x_l + G·u with
 x_l = [φ, θ, ψ, p, q, r]. Algorithm 1 is an outer loop of whole experiments:
@@ -11,16 +12,16 @@ x_l = [φ, θ, ψ, p, q, r]. Algorithm 1 is an outer loop of whole experiments:
 * the loop stops when ‖[F1 G](i+1) − [F1 G](i)‖_F / ‖[F1 G](i+1)‖_F ≤ ε, or after
   ``max_iter`` MFISMC experiments.
 
-Sample alignment (SPEC §7). Row k of the master's record holds the states at t_k
+Sample alignment (docs/timing.md, The record). Row k of the master's record holds the states at t_k
 (``plant.phi_m`` …, ``plant.p_m`` …) and the interval outputs of step k
 (``plant.Mx_act`` …, ``plant.saturated``), i.e. the torque the plant actually
 applied over [t_k, t_{k+1}). The regression pairs row k's x_l and applied torque
 with the forward difference (r_{k+1} − r_k)/h of the measured rates: with the torque
 held over the step, that difference is the step's mean ẋ4, so the sign term's
 switching every step does not smear two inputs into one sample (a central difference
-does, SPEC §5). Rows whose ``saturated`` flag is 1 (a rotor clipped: the applied
-torque is not the commanded one, and the allocation is nonlinear) are dropped, and
-the last row (NaN interval columns) has no forward difference.
+does, docs/experiments.md, Identification). Rows whose ``saturated`` flag is 1 (a rotor
+clipped: the applied torque is not the commanded one, and the allocation is nonlinear)
+are dropped, and the last row (NaN interval columns) has no forward difference.
 
 Numbering: experiment 0 is the initial (PID) experiment; iteration i ≥ 1 is the i-th
 MFISMC experiment, flown with experiment i − 1's estimate. Experiment i's own

@@ -150,7 +150,7 @@ def identify(
     progress: Callable[[str], None] | None = log,
     fly: Callable[[Flight], np.ndarray] | None = None,
 ) -> IdentifyResult:
-    """Run Algorithm 1 (SPEC §5).
+    """Run Algorithm 1 (docs/experiments.md, Identification).
 
     Parameters
     ----------

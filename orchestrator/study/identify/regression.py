@@ -86,7 +86,7 @@ def _column(record, name: str) -> np.ndarray:
 
 
 def regressors(record, roles: Roles = DEFAULT_ROLES) -> Samples:
-    """Build Z and Ẋ from a master record, row timing per SPEC §7.
+    """Build Z and Ẋ from a master record, row timing per docs/timing.md, The record.
 
     Parameters
     ----------

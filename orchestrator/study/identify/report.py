@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_write
+from orchestrator.cosim.files import atomic_save_figure, atomic_write, atomic_write_json
 from orchestrator.study.identify.algorithm import IdentifyResult, _fmt_diag
 from orchestrator.study.identify.options import DEFAULTS_FILE, DEFAULTS_RELATIVE
 from orchestrator.study.identify.regression import _stack, check_G, physics_check
@@ -79,7 +79,7 @@ def update_defaults(F1, G, source: str, path: str | os.PathLike | None = None) -
 
 def _shipped_defaults() -> dict | None:
     """The shipped F1, G (read after every flight: importing controller_fmu into this
-    process would pin the FMUs to this copy of the package, SPEC §10)."""
+    process would pin the FMUs to this copy of the package, docs/tools.md, Shared interpreter)."""
     try:
         from controller_fmu.laws.mfismc import load_defaults
     except ImportError:  # pragma: no cover - the project is installed editable
@@ -115,7 +115,7 @@ def plot_iterations(result: IdentifyResult, path: Path) -> None:
     a2.set_ylabel("G element [1/(kg m²)]")
     fig.suptitle("Algorithm 1: identified F1 and G per iteration (cf. the paper's Fig. 4)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -168,7 +168,7 @@ def report_md(result: IdentifyResult, s: dict, command: str) -> str:
         "Experiment 0 flies the attitude PID; iteration i flies the AttitudeMFISMC with the "
         "F1, G regressed from experiment i − 1. Each regression pairs row k's measured x_l "
         "and applied torque (`*_act`, held over [t_k, t_{k+1})) with the forward difference "
-        "of the measured rates, saturated steps dropped (SPEC §5, §7).",
+        "of the measured rates, saturated steps dropped (docs/experiments.md, Identification).",
         "",
         "## Convergence",
         "",
@@ -247,13 +247,11 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, command: str) 
     dict
         The summary figures (as in identify.md).
     """
-    from orchestrator.study.report import write_json
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     o = result.options
     s = summary(result, _shipped_defaults())
-    write_json({
+    atomic_write_json(out / "iterations.json", {
         "command": command,
         "started": result.started,
         "options": {
@@ -265,20 +263,19 @@ def write_outputs(result: IdentifyResult, out: str | os.PathLike, command: str) 
         "converged": result.converged,
         "wall_time_s": result.wall_time_s,
         "iterations": [it.to_json() for it in result.iterations],
-    }, out / "iterations.json")
+    })
     atomic_write(out / "identified.json",
                   defaults_text(result.F1, result.G, source_line(result, command)))
     plot_iterations(result, out / "iterations.png")
     atomic_write(out / "identify.md", report_md(result, s, command))
-    write_json(s, out / "summary.json")
+    atomic_write_json(out / "summary.json", s)
     return s
 
 
 def write_partial(iterations, out: str | os.PathLike, command: str, error: str) -> None:
     """iterations.json of a run that stopped early (with the error)."""
-    from orchestrator.study.report import write_json
-
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_json({"command": command, "error": error, "converged": False,
-                "iterations": [it.to_json() for it in iterations]}, out / "iterations.json")
+    atomic_write_json(out / "iterations.json", {
+        "command": command, "error": error, "converged": False,
+        "iterations": [it.to_json() for it in iterations]})

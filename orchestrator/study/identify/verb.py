@@ -97,7 +97,8 @@ def register(subparsers) -> None:
     """Add the ``identify`` verb."""
     p = subparsers.add_parser(
         "identify",
-        help="Algorithm 1: identify the MFISMC's F1 and G from flights (SPEC §5)",
+        help="Algorithm 1: identify the MFISMC's F1 and G from flights "
+             "(docs/experiments.md#identification)",
         description="Experiment 0 flies the attitude PID; each further experiment flies the "
                     "AttitudeMFISMC with the previous regression's F1, G, until the relative "
                     "change of [F1 G] is <= eps. Writes only under --out unless "

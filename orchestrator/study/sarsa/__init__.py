@@ -1,4 +1,5 @@
-"""SARSA tuning of the attitude MFISMC's k1 and τ: the ``quadfmu tune`` verb (SPEC §5).
+"""SARSA tuning of the attitude MFISMC's k1 and τ: the ``quadfmu tune`` verb
+(docs/experiments.md, SARSA).
 
 The paper (§3.2, §4) tunes the reaching gain k1 and the sliding-surface gain τ of
 eq. (33) with SARSA, one learner per channel (φ/p, θ/q, ψ/r). Here:
@@ -51,6 +52,7 @@ loop), :mod:`.flight` (flying an assembly), :mod:`.run` (a whole tuning run),
 :mod:`.report` (``tune.md`` and the figures), :mod:`.verb` (the ``quadfmu tune`` verb).
 """
 
+from orchestrator.cosim.files import atomic_write_json
 from orchestrator.study.sarsa.flight import (
     AgentJob,
     FlightEnv,
@@ -91,10 +93,10 @@ from orchestrator.study.sarsa.options import (
 from orchestrator.study.sarsa.report import plot_fig8, plot_learning, write_report
 from orchestrator.study.sarsa.run import evaluate, refly_only, tune
 from orchestrator.study.sarsa.state import (
+    JSON_LAYOUT,
     AgentState,
     Baseline,
     agent_paths,
-    atomic_write_json,
     channel_rng,
     channel_sums,
     load_agent,
@@ -104,7 +106,8 @@ from orchestrator.study.sarsa.state import (
 from orchestrator.study.sarsa.verb import cmd_tune, register
 
 __all__ = [
-    "CHANNELS", "ERRORS", "PAPER_GAINS", "PAPER_REDUCTION", "PAPER_THRESHOLDS", "RATE_OF",
+    "CHANNELS", "ERRORS", "JSON_LAYOUT", "PAPER_GAINS", "PAPER_REDUCTION", "PAPER_THRESHOLDS",
+    "RATE_OF",
     "TUNED_PATH", "AgentJob", "AgentState", "Baseline", "Env", "FlightEnv", "SarsaOptions",
     "agent_paths", "agent_step", "apply_action", "atomic_write_json", "bin_index",
     "channel_rng", "channel_state", "channel_sums", "cmd_tune", "episode_seed",

@@ -105,7 +105,7 @@ def qualifies(s_bar: Mapping[str, float], s_orig: Mapping[str, float]) -> bool:
 
 
 def final_choice(original: Mapping, candidates: Sequence[Mapping]) -> Mapping:
-    """The final parameter set (SPEC §5).
+    """The final parameter set (docs/experiments.md, Final choice).
 
     Parameters
     ----------

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.cosim.files import atomic_save_figure, atomic_write
 from orchestrator.study.sarsa.options import CHANNELS, ERRORS, PAPER_REDUCTION, RATE_OF
 from orchestrator.study.sarsa.state import Baseline
 
@@ -42,7 +43,7 @@ def plot_learning(logs: Sequence[Sequence[Mapping]], baseline: Baseline, path: P
     axs[0, 0].legend(fontsize=7)
     fig.suptitle("SARSA tuning of the MFISMC (k1, τ): learning curves")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    atomic_save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -76,7 +77,7 @@ def plot_fig8(before: Mapping, after: Mapping, noise_before: Mapping, noise_afte
         ax.legend(fontsize=7)
     fig.suptitle("MAE of the attitude errors before and after SARSA (cf. the paper's Fig. 8)")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    atomic_save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 
@@ -141,9 +142,9 @@ def write_report(out: Path, summary: Mapping) -> None:
              for c in CHANNELS}
     lines.append("- Share of the rate error E_j in the original S: " + ", ".join(
         f"{c} {100 * share[c]:.0f} %" for c in CHANNELS) + ". The errors are taken against "
-        "the raw set-points (SPEC §7): φ̇d and θ̇d are central differences of the commanded "
-        "φd, θd, whose step-to-step jumps no attitude gain can follow, so E_p and E_q have a "
-        "floor that k1 and τ barely move.")
+        "the raw set-points (docs/experiments.md, Attitude errors): φ̇d and θ̇d are central "
+        "differences of the commanded φd, θd, whose step-to-step jumps no attitude gain can "
+        "follow, so E_p and E_q have a floor that k1 and τ barely move.")
     if pr:
         worse = [c for c in CHANNELS if pr[c]["mean"] > 0]
         if worse:
@@ -174,4 +175,4 @@ def write_report(out: Path, summary: Mapping) -> None:
     if summary.get("updated_defaults"):
         lines += ["", f"Written to `{summary['updated_defaults']}`: the copy "
                   "`quadfmu reproduce` re-flies."]
-    (Path(out) / "tune.md").write_text("\n".join(lines) + "\n", encoding="utf-8")
+    atomic_write(Path(out) / "tune.md", "\n".join(lines) + "\n")

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.cosim.files import atomic_write_json
 from orchestrator.study.common import REPO, log, parallel_map
 from orchestrator.study.sarsa.flight import (
     AgentJob,
@@ -33,8 +34,8 @@ from orchestrator.study.sarsa.options import (
 )
 from orchestrator.study.sarsa.report import plot_fig8, plot_learning, write_report
 from orchestrator.study.sarsa.state import (
+    JSON_LAYOUT,
     Baseline,
-    atomic_write_json,
     channel_sums,
     load_agent,
     total,
@@ -108,8 +109,8 @@ def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mappi
                        f"({TUNED_PATH.relative_to(REPO)}), re-flown", replace(options, episodes=0),
                        settings, [], workers or default_workers())
     summary["wall_time_s"] = time.perf_counter() - t_start
-    atomic_write_json(out / "summary.json", summary)
-    atomic_write_json(out / "tuned.json", dict(tuned))
+    atomic_write_json(out / "summary.json", summary, **JSON_LAYOUT)
+    atomic_write_json(out / "tuned.json", dict(tuned), **JSON_LAYOUT)
     write_report(out, summary)
     return summary
 
@@ -150,7 +151,7 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
         if cfg_path.exists():
             raise ValueError(f"{out} already holds a run: use --resume or another --out")
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_json(cfg_path, config)
+    atomic_write_json(cfg_path, config, **JSON_LAYOUT)
 
     env = make_env(settings)
     base_path = out / "original.json"
@@ -163,7 +164,7 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
         if isinstance(res, str):
             raise RuntimeError(f"the original parameters do not fly: {res}")
         baseline = Baseline(gains=gains, mae=res)
-        atomic_write_json(base_path, baseline.to_json())
+        atomic_write_json(base_path, baseline.to_json(), **JSON_LAYOUT)
     log("tune: original S = " + ", ".join(f"{c} {baseline.S[c]:.4f}" for c in CHANNELS)
         + f" (total {total(baseline.S):.4f})")
 
@@ -181,16 +182,17 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
     else:
         chosen_from = f"agent {chosen['agent']}, episode {chosen['episode']}"
     tuned = {k: float(chosen["gains"][k]) for k in gain_names()}
-    atomic_write_json(out / "tuned.json", tuned)
+    atomic_write_json(out / "tuned.json", tuned, **JSON_LAYOUT)
     atomic_write_json(out / "best.json", {"chosen_from": chosen_from, "gains": tuned,
-                                          "S": chosen["S"], "mae": chosen["mae"]})
+                                          "S": chosen["S"], "mae": chosen["mae"]},
+                      **JSON_LAYOUT)
 
     summary = evaluate(out, env, baseline, chosen, chosen_from, options, settings, logs, workers)
     summary["resumed"] = bool(resume)
     if update_defaults:
-        atomic_write_json(TUNED_PATH, tuned)
+        atomic_write_json(TUNED_PATH, tuned, **JSON_LAYOUT)
         summary["updated_defaults"] = str(TUNED_PATH.relative_to(REPO))
     summary["wall_time_s"] = time.perf_counter() - t_start
-    atomic_write_json(out / "summary.json", summary)
+    atomic_write_json(out / "summary.json", summary, **JSON_LAYOUT)
     write_report(out, summary)
     return summary

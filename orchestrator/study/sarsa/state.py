@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim import files
+from orchestrator.cosim.files import atomic_write_json
 from orchestrator.study.sarsa.options import CHANNELS, RATE_OF
 
 
@@ -122,9 +122,8 @@ class Baseline:
                    mae={k: float(v) for k, v in d["mae"].items()})
 
 
-def atomic_write_json(path: Path, obj) -> None:
-    """JSON (indent 1, keys in insertion order) written atomically."""
-    files.atomic_write_json(path, obj, indent=1, sort_keys=False)
+#: the layout of every JSON file of a tuning run: indent 1, keys in insertion order
+JSON_LAYOUT = {"indent": 1, "sort_keys": False}
 
 
 def agent_paths(out: Path, index: int) -> tuple[Path, Path]:
@@ -136,8 +135,8 @@ def agent_paths(out: Path, index: int) -> tuple[Path, Path]:
 def save_agent(out: Path, st: AgentState) -> None:
     """Write the agent's whole state, then its best set (both atomically)."""
     sp, bp = agent_paths(out, st.index)
-    atomic_write_json(sp, st.to_json())
-    atomic_write_json(bp, {"agent": st.index, **st.best})
+    atomic_write_json(sp, st.to_json(), **JSON_LAYOUT)
+    atomic_write_json(bp, {"agent": st.index, **st.best}, **JSON_LAYOUT)
 
 
 def load_agent(out: Path, index: int) -> AgentState | None:

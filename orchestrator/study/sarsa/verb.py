@@ -6,6 +6,7 @@ import json
 from dataclasses import replace
 from pathlib import Path
 
+from orchestrator.cosim.files import atomic_write_json
 from orchestrator.study.common import PAPER_ASSEMBLY
 from orchestrator.study.sarsa.options import (
     CHANNELS,
@@ -15,7 +16,7 @@ from orchestrator.study.sarsa.options import (
     SarsaOptions,
 )
 from orchestrator.study.sarsa.run import refly_only, tune
-from orchestrator.study.sarsa.state import atomic_write_json
+from orchestrator.study.sarsa.state import JSON_LAYOUT
 
 _OPTION_FLAGS = ("episodes", "agents", "seed", "alpha", "gamma", "epsilon", "epsilon_decay",
                  "epsilon_min", "k1_floor", "tau_floor")
@@ -69,7 +70,7 @@ def cmd_tune(args) -> int:
         options = replace(stored_opts, episodes=args.episodes or stored_opts.episodes)
         settings = stored["settings"]
         stored["options"] = options.to_json()
-        atomic_write_json(out / "config.json", stored)
+        atomic_write_json(out / "config.json", stored, **JSON_LAYOUT)
     try:
         if args.refly_only:
             if args.resume or args.update_defaults:
@@ -98,9 +99,9 @@ def register(subparsers) -> None:
     d = SarsaOptions()
     p = subparsers.add_parser(
         "tune", help="SARSA tuning of the attitude MFISMC's k1 and tau (paper §3.2, §4)",
-        description="SARSA tuning of k1 and tau per attitude channel (SPEC §5). Writes "
-                    "Q-tables, episode logs and best parameters after every episode; "
-                    "--resume continues an interrupted run with the same result.",
+        description="SARSA tuning of k1 and tau per attitude channel (docs/experiments.md, "
+                    "SARSA). Writes Q-tables, episode logs and best parameters after every "
+                    "episode; --resume continues an interrupted run with the same result.",
     )
     p.add_argument("--assembly", default=str(PAPER_ASSEMBLY), help="assembly file")
     p.add_argument("--fmu-dir", default=None, help="FMU folder (default: the assembly's)")
