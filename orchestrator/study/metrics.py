@@ -1,4 +1,5 @@
-"""Figures of merit computed from a record, alike for every controller (SPEC §6, §7).
+"""Figures of merit computed from a record, alike for every controller
+(docs/experiments.md, Metrics).
 
 The record is the master's structured array (``time`` first, then
 ``component.variable`` columns). Component names are the assembly's: by

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_write_json
+from orchestrator.cosim.files import atomic_save_figure, atomic_write, atomic_write_json
 from orchestrator.study import metrics as mt
 
 # The paper's Table 2 (RMS over 0-100 s, m)
@@ -28,7 +28,8 @@ def _plt():
 
 
 def write_json(obj, path: Path) -> None:
-    atomic_write_json(path, obj, default=float)
+    """``obj`` as JSON (indent 2, sorted keys), atomically, with the project's encoder."""
+    atomic_write_json(path, obj)
 
 
 def _has(rec, *cols):
@@ -48,7 +49,7 @@ def plot_path(rec, path: Path, roles=mt.DEFAULT_ROLES):
     ax.set_zlabel("z [m]")
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -68,7 +69,7 @@ def plot_series(t, series: dict, path: Path, ylabel: str, title: str, sharex=Tru
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    atomic_save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -138,5 +139,5 @@ def simulate_report(rec, out: Path, info: dict, roles=mt.DEFAULT_ROLES) -> dict:
             lines.append("")
     for f in files:
         lines += [f"![{f}]({f})", ""]
-    (out / "report.md").write_text("\n".join(lines))
+    atomic_write(out / "report.md", "\n".join(lines))
     return m

@@ -1,0 +1,44 @@
+"""``quadfmu compare``: the paper's comparison (Table 2, Figs. 3, 5–7), flown alike for all.
+
+The verb's options are the fields of :class:`~orchestrator.study.compare.options.
+CompareOptions` (defaults and help texts from there).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from orchestrator.study.common import log
+from orchestrator.study.compare.arguments import add_options, options_from_args
+from orchestrator.study.compare.options import CompareOptions
+
+
+def _cmd(args) -> int:
+    from orchestrator.study.compare.run import compare
+    from orchestrator.study.verbs import RESULTS, new_out_dir
+
+    out = Path(args.out) if args.out else new_out_dir(RESULTS, "compare")
+    try:
+        opts = options_from_args(CompareOptions, args, out=str(out))
+    except ValueError as e:
+        log(f"quadfmu: error: {e}")
+        return 2
+    s = compare(opts)
+    print((out / "table2.md").read_text(encoding="utf-8").split("\n\n")[1])
+    print(f"wrote {out}/table2.csv, table2.md, attitude.*, "
+          f"{'noise.*, ' if opts.noise else ''}figures, report.md "
+          f"({s['wall_time_s']:.0f} s wall)")
+    return 1 if any(r["failed"] for r in s["runs"]) else 0
+
+
+def register(subparsers) -> None:
+    """Add the ``compare`` verb."""
+    p = subparsers.add_parser(
+        "compare",
+        help="the paper's comparison: Table 2, Figs. 3, 5-7 (all controllers, same scenario)",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_options(p, CompareOptions)
+    p.set_defaults(func=_cmd)

@@ -1,0 +1,43 @@
+"""``quadfmu tune-baselines``: one documented tuning procedure for every position baseline.
+
+The verb's options are the fields of :class:`~orchestrator.study.tune_baselines.options.
+TuneOptions` (defaults and help texts from there).
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from orchestrator.study.common import log
+from orchestrator.study.compare.arguments import add_options, options_from_args
+from orchestrator.study.tune_baselines.options import TuneOptions
+
+
+def _cmd(args) -> int:
+    from orchestrator.study.tune_baselines.procedure import tune
+    from orchestrator.study.verbs import RESULTS, new_out_dir
+
+    out = Path(args.out) if args.out else new_out_dir(RESULTS, "tune-baselines")
+    try:
+        opts = options_from_args(TuneOptions, args, out=str(out))
+    except ValueError as e:
+        log(f"quadfmu: error: {e}")
+        return 2
+    r = tune(opts)
+    for law, s in r["summary"].items():
+        print(f"{law}: J {s['J_placeholder']:.6f} -> {s['J_tuned']:.6f} m ({s['choice']})")
+    print(f"wrote {out}/tuning.md, tuning.json, baseline_gains.json ({r['wall_time_s']:.0f} s)")
+    return 0
+
+
+def register(subparsers) -> None:
+    """Add the ``tune-baselines`` verb."""
+    p = subparsers.add_parser(
+        "tune-baselines",
+        help="tune the position baselines (PID, BS, SMC) on the spiral tuning flight",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    add_options(p, TuneOptions)
+    p.set_defaults(func=_cmd)
