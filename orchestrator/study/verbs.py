@@ -1,5 +1,6 @@
 """What the CLI and the verbs of the studies share: output folders, usage errors, the
-options of a run (``--t-end``, ``--set``, role swaps, ...).
+options of a run (``--t-end``, ``--set``, role swaps, ...), and flags generated from an
+options dataclass (:func:`option`, :func:`add_options`, :func:`options_from_args`).
 
 The CLI (:mod:`orchestrator.cli`) and every verb import this module; it imports
 neither of them, so the arrows point one way (cli -> study).
@@ -7,6 +8,8 @@ neither of them, so the arrows point one way (cli -> study).
 
 from __future__ import annotations
 
+import argparse
+import dataclasses
 import sys
 import time
 from pathlib import Path
@@ -67,3 +70,54 @@ def add_run_arguments(p, set_help: str) -> None:
                    help="swap the attitude controller")
     p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help=set_help)
     p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
+
+
+# -- flags from an options dataclass --------------------------------------------------
+def option(default, help: str, **argparse_kw):
+    """A field of a frozen options dataclass that is also a flag of its verb.
+
+    Parameters
+    ----------
+    default : object
+        The one default (the dataclass's); ``{default}`` in ``help`` shows it.
+    help : str
+        The flag's help text.
+    **argparse_kw
+        ``flag`` (default ``--name-with-dashes``) and ``add_argument`` keywords
+        (``type``, ``metavar``, ``action``, ...).
+    """
+    return dataclasses.field(default=default, metadata={"help": help, **argparse_kw})
+
+
+def add_options(parser, cls) -> None:
+    """Add one flag per :func:`option` field of the dataclass ``cls`` to ``parser``.
+
+    A ``False`` default gives ``store_true``; otherwise the type is the default's (str for
+    a ``None`` default unless ``type`` is given). argparse holds no default
+    (``argparse.SUPPRESS``): a flag not given is absent from the namespace, so the
+    dataclass fills it in (:func:`options_from_args`) and a verb can see what was given
+    (:func:`given_options`).
+    """
+    for f in dataclasses.fields(cls):
+        if "help" not in f.metadata:
+            continue
+        kw = dict(f.metadata)
+        flag = kw.pop("flag", "--" + f.name.replace("_", "-"))
+        shown = f"{f.default:g}" if isinstance(f.default, float) else str(f.default)
+        kw["help"] = kw["help"].replace("{default}", shown)
+        if f.default is False:
+            kw.setdefault("action", "store_true")
+        elif "action" not in kw:
+            kw.setdefault("type", str if f.default is None else type(f.default))
+        parser.add_argument(flag, dest=f.name, default=argparse.SUPPRESS, **kw)
+
+
+def given_options(cls, args) -> dict:
+    """``{name: value}`` of the :func:`option` fields of ``cls`` given on the command line."""
+    return {f.name: getattr(args, f.name) for f in dataclasses.fields(cls)
+            if "help" in f.metadata and hasattr(args, f.name)}
+
+
+def options_from_args(cls, args, **overrides):
+    """``cls`` built from the flags given, ``overrides`` and the dataclass's own defaults."""
+    return cls(**{**given_options(cls, args), **overrides})

@@ -45,6 +45,7 @@ from orchestrator.study.identify.options import (
     DEFAULTS_RELATIVE,
     PAPER_J,
     PAPER_NOISE_STD,
+    IdentifyCommand,
     IdentifyOptions,
 )
 from orchestrator.study.identify.regression import (
@@ -74,6 +75,7 @@ __all__ = [
     "DEFAULTS_FILE",
     "DEFAULTS_RELATIVE",
     "IdentificationError",
+    "IdentifyCommand",
     "IdentifyOptions",
     "IdentifyResult",
     "Iteration",

@@ -155,8 +155,7 @@ def identify(
     Parameters
     ----------
     options : IdentifyOptions, optional
-        Default: T1 = 20 s on the paper's circle, ε = 1e-2, at most 8 iterations,
-        noise off.
+        Default ``IdentifyOptions()`` (the paper's circle, noise off).
     progress : callable, optional
         Receives one line per experiment (default: stderr); None for silence.
     fly : callable, optional

@@ -1,4 +1,9 @@
-"""The options of Algorithm 1 (:class:`IdentifyOptions`) and the paper's constants."""
+"""The options of Algorithm 1 (:class:`IdentifyOptions`), of its verb
+(:class:`IdentifyCommand`), and the paper's constants.
+
+Every default and every ``--help`` text of ``quadfmu identify`` is a field here
+(:func:`orchestrator.study.verbs.option`).
+"""
 
 from __future__ import annotations
 
@@ -9,8 +14,9 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.study.common import PAPER_ASSEMBLY, REPO
+from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, REPO
 from orchestrator.study.metrics import DEFAULT_ROLES, Roles
+from orchestrator.study.verbs import option
 
 #: the paper's Table 1 inertias Jx, Jy, Jz (kg m^2); G should approach diag(1/J)
 PAPER_J = (1.745e-2, 1.745e-2, 3.175e-2)
@@ -23,7 +29,7 @@ DEFAULTS_FILE = REPO / DEFAULTS_RELATIVE
 
 @dataclass(frozen=True)
 class IdentifyOptions:
-    """Options of Algorithm 1.
+    """Options of Algorithm 1; each default is the field's.
 
     Attributes
     ----------
@@ -57,16 +63,20 @@ class IdentifyOptions:
         Naming the option, its value and the rule.
     """
 
-    t1: float = 20.0
-    eps: float = 1e-2
-    max_iter: int = 8
-    noise: bool = False
+    t1: float = option(20.0, "length T1 of each experiment, s (default {default})")
+    eps: float = option(1e-2, "stop when the relative change of [F1 G] is <= eps "
+                              "(default {default})")
+    max_iter: int = option(8, "at most this many MFISMC iterations after the PID experiment "
+                              "(default {default})")
+    noise: bool = option(False, f"measurement noise on (attitude std {PAPER_NOISE_STD:g} rad, "
+                                "paper Fig. 7)")
     noise_std: float = PAPER_NOISE_STD
     noise_std_rate: float = 0.0
     seed: int = 1
-    assembly: str = str(PAPER_ASSEMBLY)
+    assembly: str = option(str(PAPER_ASSEMBLY), "scenario assembly (default: the paper's circle)")
     params: tuple = ()
-    fmu_dir: str | None = None
+    fmu_dir: str | None = option(
+        None, f"where to find the FMUs (default: the assembly's, {FMU_DIR.name}/)")
     roles: Roles = DEFAULT_ROLES
 
     def __post_init__(self):
@@ -112,3 +122,27 @@ class IdentifyOptions:
             float(over.get(f"{self.roles.plant}.J{a}", j))
             for a, j in zip("xyz", PAPER_J, strict=True)
         )
+
+
+@dataclass(frozen=True)
+class IdentifyCommand:
+    """How ``quadfmu identify`` runs and what it writes besides ``--out``.
+
+    Attributes
+    ----------
+    out : str or None
+        Output folder (None: a new folder under ``results/``).
+    update_defaults : bool
+        Rewrite the defaults file with the result when the run converged.
+    defaults_file : str or None
+        The file ``update_defaults`` rewrites (None: :data:`DEFAULTS_FILE`).
+    """
+
+    out: str | None = option(None, "output folder (default: new folder in results/)")
+    update_defaults: bool = option(
+        False, f"rewrite {DEFAULTS_RELATIVE.as_posix()} (or --defaults-file) with the result, "
+               "only if the run converged (then rebuild the FMUs and commit)")
+    defaults_file: str | None = option(
+        None, f"with --update-defaults: the file to rewrite instead of "
+              f"{DEFAULTS_RELATIVE.as_posix()} (e.g. a copy, to try the update without "
+              "touching the tracked file)", metavar="FILE")

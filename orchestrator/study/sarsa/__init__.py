@@ -88,6 +88,8 @@ from orchestrator.study.sarsa.options import (
     RATE_OF,
     TUNED_PATH,
     SarsaOptions,
+    TuneCommand,
+    TuneSettings,
     gain_names,
 )
 from orchestrator.study.sarsa.report import plot_fig8, plot_learning, write_report
@@ -109,6 +111,7 @@ __all__ = [
     "CHANNELS", "ERRORS", "JSON_LAYOUT", "PAPER_GAINS", "PAPER_REDUCTION", "PAPER_THRESHOLDS",
     "RATE_OF",
     "TUNED_PATH", "AgentJob", "AgentState", "Baseline", "Env", "FlightEnv", "SarsaOptions",
+    "TuneCommand", "TuneSettings",
     "agent_paths", "agent_step", "apply_action", "atomic_write_json", "bin_index",
     "channel_rng", "channel_state", "channel_sums", "cmd_tune", "episode_seed",
     "epsilon_greedy", "evaluate", "final_choice", "gain_names", "load_agent", "mae_degrees",

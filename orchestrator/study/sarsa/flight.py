@@ -16,6 +16,7 @@ from orchestrator.study.sarsa.options import (
     ERRORS,
     PAPER_GAINS,
     SarsaOptions,
+    TuneSettings,
     gain_names,
 )
 from orchestrator.study.sarsa.state import Baseline, channel_sums
@@ -63,8 +64,8 @@ class FlightEnv:
     flight: Flight
     roles: object = None
     noise: bool = False
-    noise_std: float = 0.005
-    noise_std_rate: float = 0.0
+    noise_std: float = TuneSettings.noise_std
+    noise_std_rate: float = TuneSettings.noise_std_rate
 
     @property
     def attitude(self) -> str:

@@ -1,12 +1,20 @@
-"""The constants of SARSA tuning and its learning options (:class:`SarsaOptions`)."""
+"""The constants of SARSA tuning and its options: what is learned (:class:`SarsaOptions`),
+what is flown (:class:`TuneSettings`) and how the verb runs (:class:`TuneCommand`).
+
+Every default and every ``--help`` text of ``quadfmu tune`` is a field here
+(:func:`orchestrator.study.verbs.option`).
+"""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
-from orchestrator.study.common import REPO
+from orchestrator.study.common import PAPER_ASSEMBLY, REPO
+from orchestrator.study.identify.options import PAPER_NOISE_STD
+from orchestrator.study.verbs import option
 
 #: channels: (angle, rate) error names; the learner of channel l tunes k1_l and tau_l
 CHANNELS = ("phi", "theta", "psi")
@@ -42,45 +50,44 @@ def gain_names() -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class SarsaOptions:
-    """Learning settings (every field has a documented default).
+    """Learning settings; each default is the field's (``quadfmu tune --help`` shows them).
 
     Attributes
     ----------
     episodes : int
-        Episodes (flights) per agent, the original flight not counted (default 180).
+        Episodes (flights) per agent, the original flight not counted.
     agents : int
-        Independently seeded agents run at once (default 2, one per core).
+        Independently seeded agents run at once (one per core).
     seed : int
-        Agent i uses seed ``seed + i`` (default 2024).
+        Agent i uses seed ``seed + i``.
     alpha : float
-        Learning rate α (default 0.3).
+        Learning rate α.
     gamma : float
-        Discount γ (default 0.9).
+        Discount γ.
     epsilon : float
-        Initial exploration probability ε (default 0.3).
+        Initial exploration probability ε.
     epsilon_decay : float
-        ε is multiplied by this after every episode (default 0.985) ...
+        ε is multiplied by this after every episode ...
     epsilon_min : float
-        ... down to this floor (default 0.05).
+        ... down to this floor.
     k1_floor, tau_floor : float
-        k1 and τ are kept ≥ these after every action (default 0.1 each; the FMU
-        refuses τ ≤ 0).
+        k1 and τ are kept ≥ these after every action (the FMU refuses τ ≤ 0).
     actions_k1, actions_tau : tuple of float
         The paper's Δk1 and Δτ sets; the 15 actions are their product, Δk1 major.
     thresholds : tuple of (str, tuple of float)
         Bin thresholds per error name (degrees, degrees/s), ascending.
     """
 
-    episodes: int = 180
-    agents: int = 2
-    seed: int = 2024
-    alpha: float = 0.3
-    gamma: float = 0.9
-    epsilon: float = 0.3
-    epsilon_decay: float = 0.985
-    epsilon_min: float = 0.05
-    k1_floor: float = 0.1
-    tau_floor: float = 0.1
+    episodes: int = option(180, "episodes per agent (default {default})")
+    agents: int = option(2, "independently seeded agents (default {default})")
+    seed: int = option(2024, "base seed (default {default})")
+    alpha: float = option(0.3, "learning rate (default {default})")
+    gamma: float = option(0.9, "discount (default {default})")
+    epsilon: float = option(0.3, "initial exploration (default {default})")
+    epsilon_decay: float = option(0.985, "factor on epsilon per episode (default {default})")
+    epsilon_min: float = option(0.05, "floor of epsilon (default {default})")
+    k1_floor: float = option(0.1, "k1 kept >= this (default {default})")
+    tau_floor: float = option(0.1, "tau kept >= this (default {default})")
     actions_k1: tuple = (-3.0, -1.0, 0.0, 1.0, 3.0)
     actions_tau: tuple = (-0.2, 0.0, 0.2)
     thresholds: tuple = PAPER_THRESHOLDS
@@ -137,3 +144,86 @@ class SarsaOptions:
         if "thresholds" in d:
             d["thresholds"] = tuple((k, tuple(v)) for k, v in dict(d["thresholds"]).items())
         return cls(**d)
+
+
+@dataclass(frozen=True)
+class TuneSettings:
+    """What every flight of a tuning run flies (``config.json``'s ``settings``).
+
+    Attributes
+    ----------
+    assembly : str
+        The assembly file (made absolute).
+    fmu_dir : str or None
+        Folder of the FMUs (made absolute; None: the assembly's).
+    t1 : float
+        Episode length T1, s.
+    params : tuple of (str, value) pairs
+        Base overrides ``("component.parameter", value)`` for every flight (a Mapping is
+        accepted).
+    learn_noise : bool
+        Learn with measurement noise on.
+    noise_std, noise_std_rate : float
+        The plant's noise for noisy flights (rad, rad/s).
+    refly : int
+        Noise-on re-flights of the original and the tuned sets.
+    """
+
+    assembly: str = option(str(PAPER_ASSEMBLY), "assembly file")
+    fmu_dir: str | None = option(None, "FMU folder (default: the assembly's)")
+    t1: float = option(20.0, "episode length T1, s (default {default})")
+    params: tuple = option((), "base parameter override for every flight (repeatable)",
+                           flag="--set", action="append", metavar="COMP.VAR=VALUE")
+    learn_noise: bool = option(False, "learn with measurement noise on", flag="--noise")
+    noise_std: float = option(PAPER_NOISE_STD,
+                              "plant noise_std for noisy flights, rad (default {default})")
+    noise_std_rate: float = option(
+        0.0, "plant noise_std_rate for noisy flights, rad/s (default {default})")
+    refly: int = option(5, "noise-on re-flights of the original and tuned sets "
+                           "(default {default})")
+
+    def __post_init__(self):
+        object.__setattr__(self, "assembly", str(Path(self.assembly).resolve()))
+        object.__setattr__(self, "fmu_dir",
+                           str(Path(self.fmu_dir).resolve()) if self.fmu_dir else None)
+        params = self.params.items() if isinstance(self.params, Mapping) else self.params
+        object.__setattr__(self, "params", tuple((str(k), v) for k, v in params))
+        for name, kind in (("t1", float), ("learn_noise", bool), ("noise_std", float),
+                           ("noise_std_rate", float), ("refly", int)):
+            object.__setattr__(self, name, kind(getattr(self, name)))
+
+    def to_json(self) -> dict:
+        """The settings as ``config.json`` and :func:`orchestrator.study.sarsa.run.tune`
+        take them (``params`` a dict)."""
+        return {**asdict(self), "params": dict(self.params)}
+
+
+@dataclass(frozen=True)
+class TuneCommand:
+    """How ``quadfmu tune`` runs (nothing here changes a result).
+
+    Attributes
+    ----------
+    thresholds_file : str or None
+        JSON file ``{error: [thresholds]}`` overriding :data:`PAPER_THRESHOLDS`.
+    workers : int or None
+        Processes (None: one per agent, at most the CPU count).
+    out : str or None
+        Run folder (None: a new folder under ``results/``).
+    resume, refly_only, update_defaults : bool
+        See the flags' help.
+    """
+
+    thresholds_file: str | None = option(
+        None, "JSON file {error: [thresholds]} overriding the paper's (deg, deg/s)",
+        flag="--thresholds", metavar="THRESHOLDS")
+    workers: int | None = option(
+        None, "processes (default: one per agent, at most the CPU count)", type=int)
+    out: str | None = option(None, "run folder (default: new folder in results/)")
+    resume: bool = option(False, "continue the run in --out")
+    refly_only: bool = option(
+        False, "learn nothing: re-fly the original and the committed tuned gains (noise off, "
+               "then noise on) and report them like a tuning run")
+    update_defaults: bool = option(
+        False, f"also write {TUNED_PATH.relative_to(REPO).as_posix()} (the copy "
+               "`quadfmu reproduce` re-flies)")

@@ -15,6 +15,7 @@ from orchestrator.cosim.files import atomic_write_json
 from orchestrator.study.common import REPO, log, parallel_map
 from orchestrator.study.sarsa.flight import (
     AgentJob,
+    FlightEnv,
     _agent_job,
     _learning_flight_job,
     _refly_job,
@@ -115,29 +116,8 @@ def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mappi
     return summary
 
 
-def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | None = None,
-         resume: bool = False, update_defaults: bool = False) -> dict:
-    """The whole tuning run (also used by the tests); returns the summary dict.
-
-    Parameters
-    ----------
-    out : Path
-        Run folder (created); holds config, baseline, agents' states and results.
-    options : SarsaOptions
-    settings : Mapping
-        Assembly, FMU folder, T1, base overrides, noise and re-flight settings (see
-        :func:`_settings_from_args`).
-    workers : int, optional
-        Processes (default: one per agent, at most the CPU count).
-    resume : bool
-        Continue the run stored in ``out`` (its config must match).
-    update_defaults : bool
-        Also write the committed :data:`TUNED_PATH`.
-    """
-    from orchestrator.study.common import default_workers
-
-    t_start = time.perf_counter()
-    out = Path(out)
+def _open_run(out: Path, options: SarsaOptions, settings: Mapping, resume: bool) -> None:
+    """Create the run folder and its ``config.json``; a resumed run's must match."""
     cfg_path = out / "config.json"
     config = {"options": options.to_json(), "settings": dict(settings)}
     if resume:
@@ -147,13 +127,14 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
         if stored != json.loads(json.dumps(config)):
             raise ValueError(f"--resume: the options differ from the run stored in {out}: "
                              "pass the same options (a larger --episodes is allowed)")
-    else:
-        if cfg_path.exists():
-            raise ValueError(f"{out} already holds a run: use --resume or another --out")
+    elif cfg_path.exists():
+        raise ValueError(f"{out} already holds a run: use --resume or another --out")
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_json(cfg_path, config, **JSON_LAYOUT)
 
-    env = make_env(settings)
+
+def _original(out: Path, env: FlightEnv, options: SarsaOptions) -> Baseline:
+    """The original parameters and their MAEs (flown once, then read from original.json)."""
     base_path = out / "original.json"
     if base_path.exists():
         baseline = Baseline.from_json(json.loads(base_path.read_text(encoding="utf-8")))
@@ -167,16 +148,16 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
         atomic_write_json(base_path, baseline.to_json(), **JSON_LAYOUT)
     log("tune: original S = " + ", ".join(f"{c} {baseline.S[c]:.4f}" for c in CHANNELS)
         + f" (total {total(baseline.S):.4f})")
+    return baseline
 
-    workers = min(options.agents, default_workers()) if workers is None else workers
-    jobs = [AgentJob(str(out), options, baseline, i, env) for i in range(options.agents)]
-    parallel_map(_agent_job, jobs, workers=workers)
-    states = [load_agent(out, i) for i in range(options.agents)]
-    logs = [st.log for st in states]
 
+def _choose(out: Path, baseline: Baseline, logs: Sequence) -> tuple[dict, str]:
+    """The final choice over every agent's episodes; writes ``tuned.json`` and ``best.json``.
+
+    Returns the chosen set and where it came from.
+    """
     orig = {"gains": dict(baseline.gains), "S": baseline.S, "mae": dict(baseline.mae)}
-    cands = [e for lg in logs for e in lg]
-    chosen = final_choice(orig, cands)
+    chosen = final_choice(orig, [e for lg in logs for e in lg])
     if chosen is orig:
         chosen_from = "the original parameters (no evaluated set beat them in every channel)"
     else:
@@ -186,11 +167,47 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
     atomic_write_json(out / "best.json", {"chosen_from": chosen_from, "gains": tuned,
                                           "S": chosen["S"], "mae": chosen["mae"]},
                       **JSON_LAYOUT)
+    return chosen, chosen_from
+
+
+def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | None = None,
+         resume: bool = False, update_defaults: bool = False) -> dict:
+    """The whole tuning run (also used by the tests); returns the summary dict.
+
+    Parameters
+    ----------
+    out : Path
+        Run folder (created); holds config, baseline, agents' states and results.
+    options : SarsaOptions
+    settings : Mapping
+        Assembly, FMU folder, T1, base overrides, noise and re-flight settings
+        (:meth:`TuneSettings.to_json <orchestrator.study.sarsa.options.TuneSettings.to_json>`).
+    workers : int, optional
+        Processes (default: one per agent, at most the CPU count).
+    resume : bool
+        Continue the run stored in ``out`` (its config must match).
+    update_defaults : bool
+        Also write the committed :data:`TUNED_PATH`.
+    """
+    from orchestrator.study.common import default_workers
+
+    t_start = time.perf_counter()
+    out = Path(out)
+    _open_run(out, options, settings, resume)
+    env = make_env(settings)
+    baseline = _original(out, env, options)
+
+    workers = min(options.agents, default_workers()) if workers is None else workers
+    jobs = [AgentJob(str(out), options, baseline, i, env) for i in range(options.agents)]
+    parallel_map(_agent_job, jobs, workers=workers)
+    logs = [load_agent(out, i).log for i in range(options.agents)]
+    chosen, chosen_from = _choose(out, baseline, logs)
 
     summary = evaluate(out, env, baseline, chosen, chosen_from, options, settings, logs, workers)
     summary["resumed"] = bool(resume)
     if update_defaults:
-        atomic_write_json(TUNED_PATH, tuned, **JSON_LAYOUT)
+        atomic_write_json(TUNED_PATH, {k: float(chosen["gains"][k]) for k in gain_names()},
+                          **JSON_LAYOUT)
         summary["updated_defaults"] = str(TUNED_PATH.relative_to(REPO))
     summary["wall_time_s"] = time.perf_counter() - t_start
     atomic_write_json(out / "summary.json", summary, **JSON_LAYOUT)
