@@ -57,10 +57,11 @@ def cmd_info(args) -> int:
 def cmd_simulate(args) -> int:
     from orchestrator.cosim import assembly as asm
     from orchestrator.cosim import master, record
+    from orchestrator.cosim.load import load_assembly
     from orchestrator.study import report
 
     try:
-        a = asm.load_assembly(args.assembly)
+        a = load_assembly(args.assembly)
         a = apply_swaps(a, args.position, args.attitude)
         params = parse_sets(args.set)
     except (ValueError, OSError, asm.AssemblyError) as e:

@@ -1,6 +1,7 @@
 '''Assemblies: which FMUs, their parameters, their connections and the experiment.
 
-An assembly is a TOML file, read by :func:`load_assembly` and written by
+An assembly is a TOML file, read by :func:`read_toml` (or
+:func:`orchestrator.cosim.load.load_assembly`, which also reads SSP) and written by
 :func:`write_assembly`. :func:`check_assembly` checks it against the FMUs' model
 descriptions before anything is instantiated, and resolves it into the
 :class:`CheckedAssembly` that the master runs. The data structures are generic: the
@@ -95,6 +96,7 @@ __all__ = [
     "dumps_assembly",
     "load_assembly",
     "parse_assembly",
+    "read_toml",
     "time_grid",
     "write_assembly",
 ]
@@ -593,10 +595,13 @@ def parse_assembly(
     )
 
 
-def load_assembly(
+def read_toml(
     path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None, check: bool = True
 ) -> Assembly:
-    """Read an assembly file and (by default) check it against the FMUs.
+    """Read an assembly TOML file and (by default) check it against the FMUs.
+
+    :func:`orchestrator.cosim.load.load_assembly` chooses this reader or the SSP reader
+    by the file's suffix; call that one unless the file is known to be TOML.
 
     Parameters
     ----------
@@ -617,10 +622,12 @@ def load_assembly(
     AssemblyError
         On any error in the file or against the FMUs.
     """
-    if Path(path).suffix.lower() == ".ssp":  # an SSP archive: orchestrator/cosim/ssp.py reads it
-        from orchestrator.cosim.ssp import load_ssp
-        return load_ssp(path, fmu_dir=fmu_dir, check=check)
     path = Path(path)
+    if path.suffix.lower() == ".ssp":
+        raise AssemblyError(
+            f"{path}: an SSP archive, not TOML; orchestrator.cosim.load.load_assembly "
+            "reads both"
+        )
     try:
         with path.open("rb") as handle:
             data = tomllib.load(handle)
@@ -637,6 +644,11 @@ def load_assembly(
     if check:
         check_assembly(assembly)
     return assembly
+
+
+#: The TOML reader under its former name (TOML files only; prefer
+#: :func:`orchestrator.cosim.load.load_assembly`, which also reads SSP archives).
+load_assembly = read_toml
 
 
 # ---------------------------------------------------------------------------------------

@@ -54,8 +54,9 @@ from pathlib import Path
 import numpy as np
 from fmpy.fmi2 import fmi2Real
 
-from orchestrator.cosim.assembly import Assembly, CheckedAssembly, check_assembly, load_assembly
+from orchestrator.cosim.assembly import Assembly, CheckedAssembly, check_assembly
 from orchestrator.cosim.fmu import FMUError, FMUInstance, format_failure
+from orchestrator.cosim.load import load_assembly
 
 __all__ = ["RunOptions", "SimulationError", "prepare", "record_dtype", "run", "simulate"]
 

@@ -11,7 +11,7 @@ the same bytes.
 
 :func:`read_ssp` reads an archive back into an Assembly (extracted once into a cache folder
 keyed by the archive's content hash), and :func:`load_ssp` is what
-:func:`orchestrator.cosim.assembly.load_assembly` calls for a path ending in ``.ssp``. The
+:func:`orchestrator.cosim.load.load_assembly` calls for a path ending in ``.ssp``. The
 supported subset is documented in ``docs/ssp.md``; anything outside it is refused with an
 :class:`~orchestrator.cosim.assembly.AssemblyError` that names the element. Without our
 annotation an archive runs Jacobi (SPEC §7) with h = 1 ms unless the libcosim (OSP)
@@ -866,7 +866,7 @@ def read_ssp(path: str | os.PathLike, cache_dir: str | os.PathLike | None = None
 
 def load_ssp(path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None,
              check: bool = True) -> Assembly:
-    """:func:`read_ssp`, then what :func:`~orchestrator.cosim.assembly.load_assembly` does after
+    """:func:`read_ssp`, then what :func:`~orchestrator.cosim.load.load_assembly` does after
     reading a file: an optional ``fmu_dir`` override and the check against the FMUs."""
     assembly = read_ssp(path)
     if fmu_dir is not None:

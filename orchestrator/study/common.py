@@ -75,7 +75,7 @@ def swap_roles(assembly, position=None, attitude=None, warn=None):
 
 def build_assembly(f: Flight):
     """The Assembly object a Flight describes (checked later by the master)."""
-    from orchestrator.cosim.assembly import load_assembly
+    from orchestrator.cosim.load import load_assembly
 
     a = load_assembly(f.assembly, fmu_dir=f.fmu_dir, check=False)
     return swap_roles(a, f.position, f.attitude)

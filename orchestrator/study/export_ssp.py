@@ -15,11 +15,12 @@ from orchestrator.study.common import PAPER_ASSEMBLY
 def cmd_export_ssp(args) -> int:
     """Write the assembly, with the flags' swaps and overrides applied, as an SSP."""
     from orchestrator.cosim import assembly as asm
+    from orchestrator.cosim.load import load_assembly
     from orchestrator.cosim.ssp import write_ssp
     from orchestrator.study.verbs import apply_swaps, parse_sets
 
     try:
-        a = asm.load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
+        a = load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
         a = apply_swaps(a, args.position, args.attitude)
         params = parse_sets(args.set)
         if params:

@@ -16,12 +16,12 @@ import qf_test_build  # noqa: E402
 from orchestrator.cosim.assembly import (  # noqa: E402
     AssemblyError,
     check_assembly,
-    load_assembly,
     parse_assembly,
     time_grid,
     write_assembly,
 )
 from orchestrator.cosim.fmu import fmu_info, read_interval_outputs  # noqa: E402
+from orchestrator.cosim.load import load_assembly  # noqa: E402
 from orchestrator.cosim.record import read_csv, read_npz, write_csv, write_npz  # noqa: E402
 
 

@@ -38,7 +38,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim import master
-from orchestrator.cosim.assembly import load_assembly
+from orchestrator.cosim.load import load_assembly
 from orchestrator.cosim.ssp import write_ssp
 
 pytestmark = pytest.mark.slow

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim import master
-from orchestrator.cosim.assembly import AssemblyError, check_assembly, load_assembly
+from orchestrator.cosim.assembly import AssemblyError, check_assembly
+from orchestrator.cosim.load import load_assembly
 from orchestrator.cosim.ssp import NS, SSD_NAME, parse_unit, read_ssp, write_ssp
 
 REPO = Path(__file__).resolve().parents[2]

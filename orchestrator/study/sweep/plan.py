@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from orchestrator.cosim import assembly as asm
+from orchestrator.cosim.load import load_assembly
 from orchestrator.study.common import swap_roles
 from orchestrator.study.sweep.model import Study, StudyError
 from orchestrator.study.sweep.sampling import Element, applied, draw_sample
@@ -199,7 +200,7 @@ def make_plan(study: Study) -> Plan:
         Naming the key of the study file at fault.
     """
     try:
-        base = asm.load_assembly(study.assembly, check=False)
+        base = load_assembly(study.assembly, check=False)
         asm.check_assembly(base)
     except asm.AssemblyError as exc:
         raise StudyError(study.source, "assembly", study.assembly, str(exc)) from None
