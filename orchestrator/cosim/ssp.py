@@ -47,6 +47,7 @@ from orchestrator.cosim.assembly import (
     Experiment,
     check_assembly,
 )
+from orchestrator.cosim.files import atomic_write_with
 from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, fmu_info
 
 __all__ = [
@@ -337,19 +338,14 @@ def write_ssp(assembly: Assembly, path: str | os.PathLike) -> Path:
     for comp in assembly.components:
         files.setdefault(f"resources/{assembly.fmu_path(comp.name).name}",
                          assembly.fmu_path(comp.name))
-    folder = path.parent if str(path.parent) else Path(".")
-    folder.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
-        with zipfile.ZipFile(tmp, "w") as archive:
+
+    def write(handle) -> None:
+        with zipfile.ZipFile(handle, "w") as archive:
             _zip_entry(archive, SSD_NAME, ssd, compress=True)
             for name in sorted(files):
                 _zip_entry(archive, name, files[name].read_bytes(), compress=False)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+
+    atomic_write_with(path, write)
     return path
 
 
