@@ -57,6 +57,7 @@ from fmpy.fmi2 import fmi2Real
 from orchestrator.cosim.assembly import Assembly, CheckedAssembly, check_assembly
 from orchestrator.cosim.fmu import FMUError, FMUInstance, format_failure
 from orchestrator.cosim.load import load_assembly
+from orchestrator.cosim.record import shift_interval_columns
 
 __all__ = ["RunOptions", "SimulationError", "prepare", "record_dtype", "run", "simulate"]
 
@@ -268,11 +269,7 @@ class _Layout:
         if copy:
             rec = rec.copy()
         rec[:, 0] = checked.t_start + np.arange(rows, dtype=np.float64) * checked.step
-        cols = self.interval_cols
-        if rows and cols.size:
-            # row k was taken before step k: it holds the interval values of step k-1
-            rec[:-1, cols] = rec[1:, cols]
-            rec[-1, cols] = np.nan
+        shift_interval_columns(rec, self.interval_cols)
         return rec.view(self.dtype).reshape(rows)
 
 

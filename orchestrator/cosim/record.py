@@ -28,9 +28,28 @@ import numpy as np
 
 from orchestrator.cosim.files import atomic_write_with
 
-__all__ = ["read_csv", "read_npz", "to_2d", "write_csv", "write_npz"]
+__all__ = ["read_csv", "read_npz", "shift_interval_columns", "to_2d", "write_csv", "write_npz"]
 
 _EMPTY_FIELD = re.compile(r"(?<=,)(?=,|$)|^(?=,)|^$", re.MULTILINE)
+
+
+def shift_interval_columns(rows: np.ndarray, columns: np.ndarray) -> None:
+    """Move the interval columns of a record up one row, in place; the last row gets NaN.
+
+    During a run, row k is taken before step k, so its interval columns hold what
+    describes the previous interval; after the shift row k holds what describes
+    [t_k, t_{k+1}), and the last row (no interval after it) holds NaN there.
+
+    Parameters
+    ----------
+    rows : numpy.ndarray
+        2-D float64 array (rows, columns).
+    columns : numpy.ndarray
+        Indices of the interval columns.
+    """
+    if len(rows) and len(columns):
+        rows[:-1, columns] = rows[1:, columns]
+        rows[-1, columns] = np.nan
 
 
 def to_2d(result: np.ndarray) -> tuple[tuple[str, ...], np.ndarray]:

@@ -17,6 +17,7 @@ import importlib
 import numpy as np
 
 from orchestrator.cosim.master import RunOptions, prepare, record_dtype
+from orchestrator.cosim.record import shift_interval_columns
 from orchestrator.fmubuild.catalogue import FMUS
 
 _CLASSES = {s.name: s for s in FMUS}
@@ -84,7 +85,5 @@ def run_inprocess(assembly, options: RunOptions | None = None) -> np.ndarray:
             if not objs[c].do_step(t, every[c] * h):
                 raise RuntimeError(f"component {c!r} failed at t = {t:.6g} s")
     rec[:, 0] = t0 + np.arange(n + 1) * h
-    if interval:
-        rec[:-1, interval] = rec[1:, interval]
-        rec[-1, interval] = np.nan
+    shift_interval_columns(rec, np.array(interval, dtype=np.intp))
     return rec.view(record_dtype(checked)).reshape(n + 1)
