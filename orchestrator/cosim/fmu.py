@@ -34,6 +34,7 @@ from __future__ import annotations
 import atexit
 import ctypes
 import itertools
+import logging
 import math
 import os
 import shutil
@@ -62,15 +63,20 @@ from fmpy.model_description import read_model_description
 
 __all__ = [
     "STATUS_NAMES",
+    "DefaultExperiment",
     "FMUError",
     "FMUFormatError",
     "FMUInfo",
     "FMUInstance",
+    "LOG_SEQ",
     "LogMessage",
+    "StatusWarning",
+    "TypedPorts",
     "Variable",
     "coerce_value",
     "extract_fmu",
     "fmu_info",
+    "read_dependencies",
     "read_interval_outputs",
 ]
 
@@ -80,8 +86,12 @@ STATUS_NAMES = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 #: Name of the quadfmu tool in ``<VendorAnnotations>``.
 VENDOR_TOOL = "quadfmu"
 
+_WARNING = 1  # fmi2Warning: the computation goes on
 _ERROR = 3  # fmi2Error: FMI 2.0 allows only fmi2FreeInstance (or fmi2Reset) after it
 _FATAL = 4  # fmi2Fatal: FMI 2.0 allows no further call at all
+_TERMINATED = 3  # fmi2StatusKind fmi2Terminated
+
+_logger = logging.getLogger("orchestrator.cosim")
 
 # Instances abandoned after fmi2Fatal (never freed): their callback structures must outlive
 # them, since the FMU keeps a pointer to them.
@@ -190,6 +200,21 @@ class Variable:
 
 
 @dataclass(frozen=True)
+class DefaultExperiment:
+    """An FMU's ``DefaultExperiment`` (each field None when the FMU gives none).
+
+    Attributes
+    ----------
+    start, stop, step : float or None
+        ``startTime``, ``stopTime`` and ``stepSize``, s.
+    """
+
+    start: float | None = None
+    stop: float | None = None
+    step: float | None = None
+
+
+@dataclass(frozen=True)
 class FMUInfo:
     """What the master needs to know about one FMU file, read without instantiating it.
 
@@ -213,6 +238,22 @@ class FMUInfo:
     description: str | None
     variables: Mapping[str, Variable]
     interval_outputs: frozenset[str] = field(default_factory=frozenset)
+    dependencies: Mapping[str, tuple[str, ...] | None] = field(
+        default_factory=lambda: MappingProxyType({})
+    )
+    default_experiment: DefaultExperiment | None = None
+
+    def feedthrough(self, output: str) -> tuple[str, ...]:
+        """The inputs on which an output depends directly, in declaration order.
+
+        ``ModelStructure/Outputs`` decides: the inputs among an output's
+        ``dependencies``; without that attribute (or without the output listed), every
+        input, as FMI 2.0 defines the default.
+        """
+        declared = self.dependencies.get(output)
+        if declared is None:
+            return self.inputs
+        return tuple(n for n in self.inputs if n in declared)
 
     def names(self, causality: str) -> tuple[str, ...]:
         """Names of the variables of one causality, in declaration order."""
@@ -338,6 +379,12 @@ def _read_info(path: Path) -> FMUInfo:
             f"{path}: the quadfmu Timing annotation lists {', '.join(map(repr, unknown))}, "
             "which are not outputs of the FMU"
         )
+    typed = [n for n in interval if variables[n].type != "Real"]
+    if typed:
+        raise FMUFormatError(
+            f"{path}: the quadfmu Timing annotation lists {', '.join(map(repr, typed))}, "
+            "which are not Real outputs (an interval output is Real: its last row is NaN)"
+        )
     return FMUInfo(
         path=path,
         model_name=md.modelName,
@@ -346,6 +393,52 @@ def _read_info(path: Path) -> FMUInfo:
         description=md.description,
         variables=MappingProxyType(variables),
         interval_outputs=frozenset(interval),
+        dependencies=MappingProxyType(read_dependencies(xml)),
+        default_experiment=_default_experiment(md.defaultExperiment),
+    )
+
+
+def read_dependencies(xml: bytes | str) -> dict[str, tuple[str, ...] | None]:
+    """The ``dependencies`` of each output in ``ModelStructure/Outputs``.
+
+    Parameters
+    ----------
+    xml : bytes or str
+        The text of a ``modelDescription.xml``.
+
+    Returns
+    -------
+    dict
+        Output name to the names of the variables it depends on (``()`` for
+        ``dependencies=""``), or None where the attribute is absent (FMI 2.0: the output
+        then depends on every input). Outputs not listed are absent from the dict.
+    """
+    root = ElementTree.fromstring(xml)
+    names = [sv.get("name", "") for sv in root.findall("ModelVariables/ScalarVariable")]
+    out: dict[str, tuple[str, ...] | None] = {}
+    for unknown in root.findall("ModelStructure/Outputs/Unknown"):
+        index = int(unknown.get("index", "0"))
+        if not 1 <= index <= len(names):
+            continue
+        text = unknown.get("dependencies")
+        if text is None:
+            out[names[index - 1]] = None
+        else:
+            out[names[index - 1]] = tuple(
+                names[int(i) - 1] for i in text.split() if 1 <= int(i) <= len(names)
+            )
+    return out
+
+
+def _default_experiment(element) -> DefaultExperiment | None:
+    if element is None:
+        return None
+
+    def number(value):
+        return None if value in (None, "") else float(value)
+
+    return DefaultExperiment(
+        number(element.startTime), number(element.stopTime), number(element.stepSize)
     )
 
 
@@ -466,6 +559,7 @@ class LogMessage:
     status: int
     category: str
     message: str
+    seq: int = 0  # the process-wide order in which messages arrived
 
     def __str__(self) -> str:
         return f"[{status_name(self.status)}] {self.message}"
@@ -508,6 +602,9 @@ atexit.register(_release_pythonfmu_states)  # after _remove_extracted: runs befo
 # the dispatcher routes each message to its instance's queue.
 _log_sinks: dict[int, deque] = {}
 _log_ids = itertools.count(1)
+#: How many FMU messages have arrived in this process (``LOG_SEQ[0]``): a mark taken
+#: before a call tells which messages that call logged.
+LOG_SEQ = [0]
 
 
 def _dispatch_log(env, _instance, status, category, message) -> None:
@@ -517,12 +614,104 @@ def _dispatch_log(env, _instance, status, category, message) -> None:
             return
         text = message.decode("utf-8", "replace") if message else ""
         cat = category.decode("utf-8", "replace") if category else ""
-        sink.append(LogMessage(int(status), cat, text))
+        LOG_SEQ[0] += 1
+        sink.append(LogMessage(int(status), cat, text, LOG_SEQ[0]))
     except Exception:  # never let an exception cross the C boundary
         pass
 
 
 _DISPATCH_LOG = fmi2CallbackLoggerTYPE(_dispatch_log)
+
+
+@dataclass(frozen=True)
+class StatusWarning:
+    """An fmi2Warning returned by an FMU: the run went on.
+
+    Attributes
+    ----------
+    component, call : str
+    time : float or None
+    variable : str or None
+    reason : str
+        The FMU's latest logged messages.
+    """
+
+    component: str
+    call: str
+    time: float | None
+    variable: str | None
+    reason: str
+
+    def __str__(self) -> str:
+        return format_failure(self.component, self.call, _WARNING, self.time, self.variable,
+                              self.reason)
+
+
+#: FMI type -> (name of the get and set functions' suffix, ctypes element type).
+_TYPED_CALLS = {
+    "Integer": ("Integer", ctypes.c_int),
+    "Enumeration": ("Integer", ctypes.c_int),
+    "Boolean": ("Boolean", ctypes.c_int),
+    "String": ("String", ctypes.c_char_p),
+}
+
+
+class TypedPorts:
+    """Integer, Enumeration, Boolean and String variables of one instance, read or set
+    together: one fmi2Get/Set call per FMI type (a slow path beside the Real arrays).
+
+    Values are Python ints (Integer, Enumeration), bools and strs, in the order of
+    ``names``.
+    """
+
+    __slots__ = ("_groups", "_instance", "names")
+
+    def __init__(self, instance: FMUInstance, names: Sequence[str]):
+        self._instance = instance
+        self.names = tuple(names)
+        groups: dict[str, list[int]] = {}
+        for position, name in enumerate(self.names):
+            var = instance.info.variables[name]
+            if var.type not in _TYPED_CALLS:
+                raise ValueError(f"{instance.name}: {name!r} is {var.type}, not a typed port")
+            groups.setdefault(_TYPED_CALLS[var.type][0], []).append(position)
+        self._groups = []
+        for suffix, positions in groups.items():
+            ctype = _TYPED_CALLS["String" if suffix == "String" else "Integer"][1]
+            vrs = [instance.info.variables[self.names[p]].value_reference for p in positions]
+            vr = (fmi2ValueReference * len(vrs))(*vrs)
+            self._groups.append((suffix, positions, vr, (ctype * len(vrs))()))
+
+    def get(self, time: float | None = None) -> list:
+        """Read the variables; returns their values in the order of :attr:`names`."""
+        inst = self._instance
+        dll = inst._live().dll
+        values: list = [None] * len(self.names)
+        for suffix, positions, vr, array in self._groups:
+            call = f"fmi2Get{suffix}"
+            inst._check(call, getattr(dll, call)(inst.component, vr, len(positions), array),
+                        time)
+            for j, p in enumerate(positions):
+                raw = array[j]
+                if suffix == "String":
+                    values[p] = (raw or b"").decode("utf-8", "replace")
+                elif suffix == "Boolean":
+                    values[p] = bool(raw)
+                else:
+                    values[p] = int(raw)
+        return values
+
+    def set(self, values: Sequence, time: float | None = None) -> None:
+        """Set the variables to ``values`` (in the order of :attr:`names`)."""
+        inst = self._instance
+        dll = inst._live().dll
+        for suffix, positions, vr, array in self._groups:
+            for j, p in enumerate(positions):
+                value = values[p]
+                array[j] = str(value).encode("utf-8") if suffix == "String" else int(value)
+            call = f"fmi2Set{suffix}"
+            inst._check(call, getattr(dll, call)(inst.component, vr, len(positions), array),
+                        time, self.names[positions[0]] if len(positions) == 1 else None)
 
 
 class FMUInstance:
@@ -602,6 +791,7 @@ class FMUInstance:
         self._initialised = False
         self._last_bad_status = 0  # worst of Error (3) and Fatal (4) returned so far
         self.set_real = self.get_real = self.do_step_raw = None
+        self.warnings: list[StatusWarning] = []
 
     def _vrs(self, names: Sequence[str]) -> ctypes.Array:
         vrs = [self.info.variables[n].value_reference for n in names]
@@ -752,8 +942,49 @@ class FMUInstance:
         return FMUError(self.name, call, status, time, variable, self.reason(fallback))
 
     def _check(self, call: str, status: int, time=None, variable=None) -> None:
-        if status != 0:
+        if status == _WARNING:
+            self.note_warning(call, time, variable)
+        elif status != 0:
             raise self.error(call, status, time, variable)
+
+    def check(self, call: str, status: int, time: float | None = None,
+              variable: str | None = None) -> None:
+        """Raise :class:`FMUError` for a status other than OK and Warning; record a
+        Warning (:meth:`note_warning`) and go on."""
+        self._check(call, status, time, variable)
+
+    def note_warning(self, call: str, time: float | None, variable: str | None = None) -> None:
+        """Record an fmi2Warning (the run goes on) and log it with the FMU's message.
+
+        Appends a :class:`StatusWarning` to :attr:`warnings` and logs it on the
+        ``orchestrator.cosim`` logger at WARNING level.
+        """
+        warning = StatusWarning(self.name, call, time, variable, self.reason())
+        self.warnings.append(warning)
+        _logger.warning("%s", warning)
+
+    def logged_errors_since(self, mark: int) -> list[LogMessage]:
+        """Messages of status Error or worse logged after ``LOG_SEQ[0]`` was ``mark``."""
+        return [m for m in self.messages if m.seq > mark and m.status >= _ERROR]
+
+    def terminated(self) -> bool:
+        """Ask ``fmi2GetBooleanStatus(fmi2Terminated)`` (after an fmi2Discard).
+
+        Returns
+        -------
+        bool
+            True when the FMU says it has ended the simulation; False when it says
+            otherwise or the call does not return fmi2OK.
+        """
+        value = ctypes.c_int(0)
+        function = self._live().dll.fmi2GetBooleanStatus
+        status = function(ctypes.c_void_p(self.component), ctypes.c_int(_TERMINATED),
+                          ctypes.byref(value))
+        return status == 0 and bool(value.value)
+
+    def typed_ports(self, names: Sequence[str]) -> TypedPorts:
+        """The non-Real variables ``names`` as one :class:`TypedPorts` (read or set)."""
+        return TypedPorts(self, names)
 
     def _live(self) -> FMU2Slave:
         if self._slave is None or self.component is None:
