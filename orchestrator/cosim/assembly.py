@@ -77,6 +77,7 @@ from types import MappingProxyType
 
 from orchestrator.cosim.files import atomic_write
 from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, coerce_value, fmu_info
+from orchestrator.cosim.graph import PortOp, find_loop, format_loop, propagation
 
 try:
     import tomllib
@@ -92,8 +93,10 @@ __all__ = [
     "Connection",
     "Experiment",
     "Link",
+    "START_RULE",
     "check_assembly",
     "dumps_assembly",
+    "is_glob",
     "load_assembly",
     "parse_assembly",
     "read_toml",
@@ -111,7 +114,7 @@ _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _TOP_KEYS = ("name", "description", "fmu_dir", "experiment", "components", "connections",
              "record")
 _EXPERIMENT_KEYS = ("step", "t_end", "t_start", "ordering", "order")
-_COMPONENT_KEYS = ("fmu", "role", "every", "parameters", "description")
+_COMPONENT_KEYS = ("fmu", "role", "every", "feedthrough", "parameters", "description")
 _CONNECTION_KEYS = ("from", "to", "signals")
 _RECORD_KEYS = ("signals",)
 _GRID_TOLERANCE = 1e-9
@@ -156,8 +159,13 @@ class Component:
     every : int
         The component steps every ``every`` base steps, with step ``every * h``.
     parameters : Mapping[str, ParamValue]
-        Parameter values by FMI name (read-only).
+        Start values by FMI name (read-only): parameters, variables with
+        ``initial="exact"`` or ``"approx"``, and inputs.
     description : str
+    feedthrough : bool
+        False: no output depends directly on an input, whatever the FMU's
+        ``ModelStructure`` says (for FMUs that omit their dependencies but have none,
+        such as pythonfmu's); True (default): as the FMU declares.
     """
 
     name: str
@@ -166,6 +174,7 @@ class Component:
     every: int = 1
     parameters: Mapping[str, ParamValue] = field(default_factory=_frozen_map)
     description: str = ""
+    feedthrough: bool = True
 
     def __post_init__(self):
         if not isinstance(self.parameters, MappingProxyType):
@@ -212,18 +221,20 @@ class Experiment:
 
     Attributes
     ----------
-    step : float
-        Base communication step h, s.
-    t_end, t_start : float
-        End and start times, s; ``t_end - t_start`` must be N*h.
+    step : float or None
+        Base communication step h, s; None: the FMUs' ``DefaultExperiment`` stepSize.
+    t_end : float or None
+        End time, s; None: the FMUs' ``DefaultExperiment`` stopTime.
+    t_start : float
+        Start time, s; ``t_end - t_start`` must be N*h.
     ordering : str
         ``"gauss-seidel"`` or ``"jacobi"``.
     order : tuple of str
         Gauss-Seidel stepping order (every component once); may be empty for Jacobi.
     """
 
-    step: float
-    t_end: float
+    step: float | None
+    t_end: float | None
     t_start: float = 0.0
     ordering: str = "jacobi"
     order: tuple[str, ...] = ()
@@ -450,13 +461,13 @@ def _number(value: object, what: str) -> float:
 
 def _parse_experiment(table: Mapping) -> Experiment:
     _check_keys(table, _EXPERIMENT_KEYS, "[experiment]")
-    for key in ("step", "t_end"):
-        if key not in table:
-            raise AssemblyError(f"[experiment]: missing {key!r}")
-    step = _number(table["step"], "[experiment] step")
-    if step <= 0.0:
-        raise AssemblyError(f"[experiment] step must be positive, got {step!r}")
-    t_end = _number(table["t_end"], "[experiment] t_end")
+    step = t_end = None
+    if table.get("step") is not None:
+        step = _number(table["step"], "[experiment] step")
+        if step <= 0.0:
+            raise AssemblyError(f"[experiment] step must be positive, got {step!r}")
+    if table.get("t_end") is not None:
+        t_end = _number(table["t_end"], "[experiment] t_end")
     t_start = _number(table.get("t_start", 0.0), "[experiment] t_start")
     order = table.get("order", ())
     if isinstance(order, str) or not all(isinstance(n, str) for n in order):
@@ -496,7 +507,11 @@ def _parse_component(name: str, table: Mapping) -> Component:
     description = table.get("description", "")
     if not isinstance(role, str) or not isinstance(description, str):
         raise AssemblyError(f"{where}: 'role' and 'description' must be strings")
-    return Component(name, fmu, role, every, params, description)
+    feedthrough = table.get("feedthrough", True)
+    if not isinstance(feedthrough, bool):
+        raise AssemblyError(f"{where}: 'feedthrough' must be true or false, got "
+                            f"{feedthrough!r}")
+    return Component(name, fmu, role, every, params, description, feedthrough)
 
 
 def _parse_signal(text: object, where: str) -> tuple[str, str]:
@@ -571,9 +586,7 @@ def parse_assembly(
     fmu_dir = data.get("fmu_dir", ".")
     if not isinstance(fmu_dir, str):
         raise AssemblyError("assembly: 'fmu_dir' must be a string")
-    if "experiment" not in data:
-        raise AssemblyError("assembly: missing the [experiment] table")
-    experiment = _parse_experiment(data["experiment"])
+    experiment = _parse_experiment(data.get("experiment", {}))
     comps_table = data.get("components", {})
     if not isinstance(comps_table, Mapping) or not comps_table:
         raise AssemblyError("assembly: no [components.<name>] tables")
@@ -663,23 +676,33 @@ class CheckedAssembly:
     Attributes
     ----------
     assembly : Assembly
+        The assembly, with ``t_end`` and ``step`` filled in from the FMUs'
+        ``DefaultExperiment`` where it gave none.
     infos : Mapping[str, FMUInfo]
         Component name to its FMU's description.
     parameters : Mapping[str, Mapping[str, ParamValue]]
-        Component name to its parameters, converted to their FMI types.
+        Component name to its start values (parameters, initial states, inputs),
+        converted to their FMI types.
     order : tuple of str
         Stepping order (the Gauss-Seidel order; for Jacobi, ``order`` or file order).
     sources : Mapping[str, tuple of (str, str, str)]
         Component name to its connected inputs as (input, source component, output),
-        in the FMU's declaration order of the inputs.
+        in the FMU's declaration order of the inputs (every type).
     outputs : Mapping[str, tuple of str]
         Component name to the outputs the master reads (connected or recorded), in
-        declaration order.
+        declaration order (every type).
     columns : tuple of (str, str)
         Recorded (component, output), in record order.
     t_start, step : float
     n_steps : int
         N: the run has communication points t_k = t_start + k*step, k = 0 ... N.
+    feedthrough : Mapping[str, Mapping[str, tuple of str]]
+        Component -> read output -> the connected inputs on which it depends directly
+        (only outputs that have some).
+    init_propagation, step_propagation : tuple of PortOp
+        How values are propagated during initialisation (every connected input) and
+        after each Gauss-Seidel step (through the feedthrough outputs only; empty when
+        no output feeds through).
     """
 
     assembly: Assembly
@@ -692,6 +715,11 @@ class CheckedAssembly:
     t_start: float
     step: float
     n_steps: int
+    feedthrough: Mapping[str, Mapping[str, tuple[str, ...]]] = field(
+        default_factory=_frozen_map
+    )
+    init_propagation: tuple[PortOp, ...] = ()
+    step_propagation: tuple[PortOp, ...] = ()
 
     @property
     def ordering(self) -> str:
@@ -707,6 +735,10 @@ class CheckedAssembly:
         """Whether an output describes the interval [t_k, t_{k+1})."""
         return output in self.infos[component].interval_outputs
 
+    def type_of(self, component: str, variable: str) -> str:
+        """The FMI type of a variable (``Real``, ``Integer``, ``Enumeration`` ...)."""
+        return self.infos[component].variables[variable].type
+
 
 def time_grid(experiment: Experiment) -> tuple[float, float, int]:
     """Return (t_start, h, N) with t_end = t_start + N*h, N an integer.
@@ -714,10 +746,13 @@ def time_grid(experiment: Experiment) -> tuple[float, float, int]:
     Raises
     ------
     AssemblyError
-        If ``t_end - t_start`` is not within 1e-9 (relative) of a positive integer
-        multiple of the step.
+        If ``step`` or ``t_end`` is None, or ``t_end - t_start`` is not within 1e-9
+        (relative) of a positive integer multiple of the step.
     """
     t0, h = experiment.t_start, experiment.step
+    for key in ("step", "t_end"):
+        if getattr(experiment, key) is None:
+            raise AssemblyError(f"[experiment]: no {key!r}")
     span = experiment.t_end - t0
     ratio = span / h
     n = round(ratio)
@@ -780,44 +815,175 @@ def _check_order(assembly: Assembly) -> tuple[str, ...]:
     return tuple(order)
 
 
+def is_glob(pattern: str) -> bool:
+    """Whether a record pattern is a glob: it holds ``*`` or ``?`` (else it is literal)."""
+    return "*" in pattern or "?" in pattern
+
+
+def _matches(pattern: str, name: str) -> bool:
+    return fnmatch.fnmatchcase(name, pattern) if is_glob(pattern) else name == pattern
+
+
+def _record_pattern(pattern: str, names, infos) -> list[tuple[str, str]]:
+    comp_pat, _, var_pat = pattern.partition(".")
+    comps = [c for c in names if _matches(comp_pat, c)]
+    if not comps:
+        raise AssemblyError(
+            f"[record] {pattern!r}: no component {comp_pat!r}{_suggest(comp_pat, names)}"
+        )
+    found = [(c, o) for c in comps for o in infos[c].outputs if _matches(var_pat, o)]
+    if found:
+        return found
+    info = infos[comps[0]]
+    variable = info.variables.get(var_pat)
+    if variable is not None and not is_glob(var_pat):
+        raise AssemblyError(
+            f"[record] {pattern!r}: {comps[0]}.{var_pat} is a {variable.type} "
+            f"{variable.causality}, not an output; only outputs are recorded"
+        )
+    rule = " (a glob)" if is_glob(var_pat) else " (a name without '*' or '?' is literal)"
+    raise AssemblyError(
+        f"[record] {pattern!r}: component {comps[0]!r} has no output {var_pat!r}"
+        f"{_suggest(var_pat, info.outputs)}{rule}"
+    )
+
+
 def _record_columns(
     assembly: Assembly, infos: Mapping[str, FMUInfo]
 ) -> tuple[tuple[str, str], ...]:
     names = assembly.component_names
-
-    def real_outputs(comp: str) -> tuple[str, ...]:
-        return tuple(o for o in infos[comp].outputs if infos[comp].variables[o].type == "Real")
-
     if assembly.record is None:
-        return tuple((c, o) for c in names for o in real_outputs(c))
+        return tuple((c, o) for c in names for o in infos[c].outputs)
     columns: dict[tuple[str, str], None] = {}
     for pattern in assembly.record:
-        comp_pat, _, var_pat = pattern.partition(".")
-        comps = [c for c in names if fnmatch.fnmatchcase(c, comp_pat)]
-        if not comps:
-            raise AssemblyError(
-                f"[record] {pattern!r}: no component {comp_pat!r}{_suggest(comp_pat, names)}"
-            )
-        found = False
-        for comp in comps:
-            for out in real_outputs(comp):
-                if fnmatch.fnmatchcase(out, var_pat):
-                    columns[(comp, out)] = None
-                    found = True
-        if not found:
-            info = infos[comps[0]]
-            variable = info.variables.get(var_pat)
-            if variable is not None:
-                raise AssemblyError(
-                    f"[record] {pattern!r}: {comps[0]}.{var_pat} ({variable.type} "
-                    f"{variable.causality}) is not a Real output; only Real outputs are "
-                    "recorded"
-                )
-            raise AssemblyError(
-                f"[record] {pattern!r}: component {comps[0]!r} has no output {var_pat!r}"
-                f"{_suggest(var_pat, info.outputs)}"
-            )
+        for column in _record_pattern(pattern, names, infos):
+            columns[column] = None
     return tuple(columns)
+
+
+def _default_initial(var) -> str:
+    """FMI 2.0's default ``initial`` of a variable that states none."""
+    if var.causality == "parameter" or var.variability == "constant":
+        return "exact"
+    return "calculated"
+
+
+#: The rule of start values, quoted in refusals.
+START_RULE = ("before initialisation a host may set parameters, variables with "
+              "initial='exact' or 'approx', and inputs (FMI 2.0)")
+
+
+def _start_values(comp: Component, info: FMUInfo) -> Mapping[str, ParamValue]:
+    where = f"component {comp.name!r} ({info.path.name})"
+    converted = {}
+    for pname, value in comp.parameters.items():
+        var = info.variables.get(pname)
+        if var is None:
+            raise AssemblyError(
+                f"{where}: no parameter {pname!r}{_suggest(pname, info.variables)}"
+            )
+        initial = var.initial or _default_initial(var)
+        settable = var.variability != "constant" and (
+            var.causality in ("parameter", "input") or initial in ("exact", "approx"))
+        if not settable or var.causality == "independent":
+            raise AssemblyError(
+                f"{where}: {pname!r} = {value!r}: {pname!r} is a {var.variability} "
+                f"{var.causality} with initial={initial!r}, which cannot be given a start "
+                f"value; {START_RULE}"
+            )
+        try:
+            converted[pname] = coerce_value(var, value)
+        except TypeError as exc:
+            raise AssemblyError(f"{where}: start value {exc}") from None
+    return MappingProxyType(converted)
+
+
+def _alike(kind: str) -> str:
+    return "Integer" if kind == "Enumeration" else kind
+
+
+def _check_link(link: Link, infos: Mapping[str, FMUInfo], names) -> None:
+    where = f"connection {link.source} -> {link.target} ({link.output!r}->{link.input!r})"
+    for end in (link.source, link.target):
+        if end not in infos:
+            raise AssemblyError(f"{where}: no component {end!r}{_suggest(end, names)}")
+    _port(infos[link.source], link.source, link.output, "output", where)
+    _port(infos[link.target], link.target, link.input, "input", where)
+    out_type = infos[link.source].variables[link.output].type
+    in_type = infos[link.target].variables[link.input].type
+    if _alike(out_type) != _alike(in_type):
+        raise AssemblyError(
+            f"{where}: type mismatch: {link.source}.{link.output} is {out_type}, "
+            f"{link.target}.{link.input} is {in_type} (a connection joins like types; "
+            "Enumeration and Integer count as alike)"
+        )
+
+
+def _sources(assembly: Assembly, infos: Mapping[str, FMUInfo]):
+    names = assembly.component_names
+    sources: dict[str, dict[str, tuple[str, str]]] = {n: {} for n in names}
+    for link in assembly.links():
+        _check_link(link, infos, names)
+        previous = sources[link.target].get(link.input)
+        if previous is not None:
+            raise AssemblyError(
+                f"input {link.target}.{link.input} is connected twice: from "
+                f"{previous[0]}.{previous[1]} and from {link.source}.{link.output}"
+            )
+        sources[link.target][link.input] = (link.source, link.output)
+    return sources
+
+
+def _resolve_experiment(assembly: Assembly, infos: Mapping[str, FMUInfo]) -> Experiment:
+    """Fill ``t_end`` and ``step`` from the FMUs' DefaultExperiment where absent."""
+    exp = assembly.experiment
+    changes = {}
+    for key, attr, label in (("t_end", "stop", "stopTime"), ("step", "step", "stepSize")):
+        if getattr(exp, key) is not None:
+            continue
+        given = {n: getattr(i.default_experiment, attr) for n, i in infos.items()
+                 if i.default_experiment is not None
+                 and getattr(i.default_experiment, attr) is not None}
+        if not given:
+            raise AssemblyError(
+                f"[experiment]: no {key!r}: the assembly gives none and no FMU's "
+                f"DefaultExperiment has a {label}; state {key} in [experiment]"
+            )
+        if len(set(given.values())) > 1:
+            listed = ", ".join(f"{n} ({infos[n].path.name}) {v!r}" for n, v in given.items())
+            raise AssemblyError(
+                f"[experiment]: no {key!r}, and the FMUs' DefaultExperiment {label} "
+                f"disagree: {listed}; state {key} in [experiment]"
+            )
+        changes[key] = next(iter(given.values()))
+    return dataclasses.replace(exp, **changes) if changes else exp
+
+
+def _check_timing(assembly: Assembly) -> tuple[float, float, int]:
+    t0, h, n_steps = time_grid(assembly.experiment)
+    for comp in assembly.components:
+        if n_steps % comp.every:
+            raise AssemblyError(
+                f"component {comp.name!r}: every = {comp.every}, but the run has {n_steps} "
+                "steps, not a multiple of it"
+            )
+    return t0, h, n_steps
+
+
+def _feedthrough(assembly, infos, sources, outputs) -> dict[str, dict[str, tuple[str, ...]]]:
+    result: dict[str, dict[str, tuple[str, ...]]] = {}
+    for comp in assembly.components:
+        if not comp.feedthrough:
+            continue
+        connected = sources[comp.name]
+        per_output = {}
+        for out in outputs[comp.name]:
+            deps = tuple(i for i in infos[comp.name].feedthrough(out) if i in connected)
+            if deps:
+                per_output[out] = deps
+        if per_output:
+            result[comp.name] = per_output
+    return result
 
 
 def check_assembly(assembly: Assembly) -> CheckedAssembly:
@@ -841,66 +1007,11 @@ def check_assembly(assembly: Assembly) -> CheckedAssembly:
         raise AssemblyError(f"assembly {assembly.name!r}: duplicate component names")
     infos = {c.name: _info_or_error(assembly.fmu_path(c.name), c.name)
              for c in assembly.components}
-
-    parameters: dict[str, Mapping[str, ParamValue]] = {}
-    for comp in assembly.components:
-        info = infos[comp.name]
-        converted = {}
-        for pname, value in comp.parameters.items():
-            var = info.variables.get(pname)
-            where = f"component {comp.name!r} ({info.path.name})"
-            if var is None:
-                raise AssemblyError(
-                    f"{where}: no parameter {pname!r}{_suggest(pname, info.parameters)}"
-                )
-            if var.causality != "parameter" or var.variability == "constant":
-                raise AssemblyError(
-                    f"{where}: {pname!r} is a {var.variability} {var.causality}, not a "
-                    "settable parameter"
-                )
-            try:
-                converted[pname] = coerce_value(var, value)
-            except TypeError as exc:
-                raise AssemblyError(f"{where}: parameter {exc}") from None
-        parameters[comp.name] = MappingProxyType(converted)
-
-    sources: dict[str, dict[str, tuple[str, str]]] = {n: {} for n in names}
-    for link in assembly.links():
-        where = f"connection {link.source} -> {link.target} ({link.output!r}->{link.input!r})"
-        for end in (link.source, link.target):
-            if end not in infos:
-                raise AssemblyError(f"{where}: no component {end!r}{_suggest(end, names)}")
-        _port(infos[link.source], link.source, link.output, "output", where)
-        _port(infos[link.target], link.target, link.input, "input", where)
-        out_type = infos[link.source].variables[link.output].type
-        in_type = infos[link.target].variables[link.input].type
-        if out_type != in_type:
-            raise AssemblyError(
-                f"{where}: type mismatch: {link.source}.{link.output} is {out_type}, "
-                f"{link.target}.{link.input} is {in_type}"
-            )
-        if out_type != "Real":
-            raise AssemblyError(
-                f"{where}: {link.source}.{link.output} is {out_type}; only Real signals "
-                "are exchanged"
-            )
-        previous = sources[link.target].get(link.input)
-        if previous is not None:
-            raise AssemblyError(
-                f"input {link.target}.{link.input} is connected twice: from "
-                f"{previous[0]}.{previous[1]} and from {link.source}.{link.output}"
-            )
-        sources[link.target][link.input] = (link.source, link.output)
-
+    parameters = {c.name: _start_values(c, infos[c.name]) for c in assembly.components}
+    sources = _sources(assembly, infos)
     order = _check_order(assembly)
-    t0, h, n_steps = time_grid(assembly.experiment)
-    for comp in assembly.components:
-        if n_steps % comp.every:
-            raise AssemblyError(
-                f"component {comp.name!r}: every = {comp.every}, but the run has {n_steps} "
-                "steps, not a multiple of it"
-            )
-
+    assembly = dataclasses.replace(assembly, experiment=_resolve_experiment(assembly, infos))
+    t0, h, n_steps = _check_timing(assembly)
     columns = _record_columns(assembly, infos)
     needed: dict[str, set[str]] = {n: set() for n in names}
     for target in sources.values():
@@ -909,20 +1020,27 @@ def check_assembly(assembly: Assembly) -> CheckedAssembly:
     for comp, out in columns:
         needed[comp].add(out)
     outputs = {n: tuple(o for o in infos[n].outputs if o in needed[n]) for n in names}
-    ordered_sources = {
-        n: tuple((i, *sources[n][i]) for i in infos[n].inputs if i in sources[n]) for n in names
-    }
+    feedthrough = _feedthrough(assembly, infos, sources, outputs)
+    loop = find_loop(feedthrough, sources)
+    if loop:
+        raise AssemblyError(f"assembly {assembly.name!r}: {format_loop(loop)}")
     return CheckedAssembly(
         assembly=assembly,
         infos=MappingProxyType(infos),
         parameters=MappingProxyType(parameters),
         order=order,
-        sources=MappingProxyType(ordered_sources),
+        sources=MappingProxyType({
+            n: tuple((i, *sources[n][i]) for i in infos[n].inputs if i in sources[n])
+            for n in names
+        }),
         outputs=MappingProxyType(outputs),
         columns=columns,
         t_start=t0,
         step=h,
         n_steps=n_steps,
+        feedthrough=MappingProxyType({c: MappingProxyType(v) for c, v in feedthrough.items()}),
+        init_propagation=propagation(feedthrough, sources, order, every_input=True),
+        step_propagation=propagation(feedthrough, sources, order, every_input=False),
     )
 
 
@@ -967,8 +1085,8 @@ def dumps_assembly(assembly: Assembly, base_dir: str | os.PathLike = ".") -> str
         f"fmu_dir = {_toml_value(fmu_dir)}",
         "",
         "[experiment]",
-        f"step = {_toml_value(exp.step)}",
-        f"t_end = {_toml_value(exp.t_end)}",
+        *([f"step = {_toml_value(exp.step)}"] if exp.step is not None else []),
+        *([f"t_end = {_toml_value(exp.t_end)}"] if exp.t_end is not None else []),
         f"t_start = {_toml_value(exp.t_start)}",
         f"ordering = {_toml_value(exp.ordering)}",
     ]
@@ -979,6 +1097,8 @@ def dumps_assembly(assembly: Assembly, base_dir: str | os.PathLike = ".") -> str
         if comp.role:
             lines.append(f"role = {_toml_value(comp.role)}")
         lines.append(f"every = {comp.every}")
+        if not comp.feedthrough:
+            lines.append("feedthrough = false")
         if comp.description:
             lines.append(f"description = {_toml_value(comp.description)}")
         if comp.parameters:

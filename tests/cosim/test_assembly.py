@@ -207,10 +207,8 @@ def test_structure_errors(assembly_file, edit, pattern):
          r"gauss-seidel needs an 'order'"),
         (lambda t: t.replace("t_end = 0.1", "t_end = 0.105"), r"not a positive integer multiple"),
         (lambda t: t.replace("t_end = 0.1", "t_end = 0.09"), r"every = 2, but the run has 9"),
-        (lambda t: t.replace('"src.y"', '"src.count"'),
-         r"src\.count \(Integer output\) is not a Real output"),
         (lambda t: t.replace('"src.y"', '"src.rate"'),
-         r"src\.rate \(Integer parameter\) is not a Real"),
+         r"src\.rate is a Integer parameter, not an output; only outputs are recorded"),
         (lambda t: t.replace('"src.y"', '"src.yy"'), r"no output 'yy'; did you mean 'y'\?"),
     ],
 )
