@@ -42,6 +42,7 @@ from orchestrator.cosim.assembly import (  # noqa: E402
     Experiment,
     check_assembly,
 )
+from orchestrator.cosim.fmu import fmu_info  # noqa: E402
 from orchestrator.cosim.master import simulate  # noqa: E402
 
 H = 1e-3
@@ -50,7 +51,12 @@ LINKS = (("source", "y", "gain", "u"), ("gain", "y", "latch", "a"), ("latch", "x
 
 
 def make_assembly(fmus: dict[str, Path], steps: int) -> Assembly:
-    """The benchmark assembly (every output recorded)."""
+    """The benchmark assembly (every Real output recorded, as the naive loop does)."""
+    record = tuple(
+        f"{name}.{var.name}" for name in ("source", "gain", "latch")
+        for var in fmu_info(fmus[name]).variables.values()
+        if var.causality == "output" and var.type == "Real"
+    )
     return Assembly(
         name="bench",
         experiment=Experiment(step=H, t_end=steps * H, ordering="gauss-seidel", order=ORDER),
@@ -60,6 +66,7 @@ def make_assembly(fmus: dict[str, Path], steps: int) -> Assembly:
             Component("latch", fmus["latch"].name),
         ),
         connections=tuple(Connection(s, t, ((o, i),)) for s, o, t, i in LINKS),
+        record=record,
         fmu_dir=fmus["source"].parent,
     )
 

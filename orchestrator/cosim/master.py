@@ -50,16 +50,35 @@ from collections.abc import Mapping, Sequence
 from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
-from fmpy.fmi2 import fmi2Real
+from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
 from orchestrator.cosim.assembly import Assembly, CheckedAssembly, check_assembly
-from orchestrator.cosim.fmu import FMUError, FMUInstance, format_failure
+from orchestrator.cosim.fmu import (
+    LOG_SEQ,
+    FMUError,
+    FMUInstance,
+    StatusWarning,
+    format_failure,
+)
+from orchestrator.cosim.graph import PortOp
 from orchestrator.cosim.load import load_assembly
 from orchestrator.cosim.record import shift_interval_columns
 
-__all__ = ["RunOptions", "SimulationError", "prepare", "record_dtype", "run", "simulate"]
+__all__ = [
+    "Outcome",
+    "RunOptions",
+    "SimulationError",
+    "execute",
+    "prepare",
+    "record_dtype",
+    "run",
+    "simulate",
+]
+
+_WARNING, _DISCARD = 1, 2
 
 _PROGRESS_BLOCK = 1000
 
@@ -201,14 +220,52 @@ def run(
     return simulate(prepare(assembly, options), progress=progress)
 
 
-def record_dtype(checked: CheckedAssembly) -> np.dtype:
-    """The structured dtype of a run's record: ``time`` then ``component.output``."""
-    fields = [("time", np.float64)] + [(f"{c}.{o}", np.float64) for c, o in checked.columns]
+def record_dtype(checked: CheckedAssembly, string_width: int = 1) -> np.dtype:
+    """The structured dtype of a run's record: ``time`` then ``component.output``.
+
+    Real outputs are float64, Integer and Enumeration int32, Boolean bool, String
+    fixed-width unicode of ``string_width`` characters.
+    """
+    fields = [("time", np.float64)]
+    for comp, out in checked.columns:
+        kind = checked.type_of(comp, out)
+        dtype = _DTYPES.get(kind, np.dtype(f"U{max(string_width, 1)}"))
+        fields.append((f"{comp}.{out}", dtype))
     return np.dtype(fields)
 
 
+_DTYPES = {"Real": np.dtype(np.float64), "Integer": np.dtype(np.int32),
+           "Enumeration": np.dtype(np.int32), "Boolean": np.dtype(np.bool_)}
+
+
+@dataclass(frozen=True)
+class Outcome:
+    """What a run gives besides raising: the record, the warnings, how it ended.
+
+    Attributes
+    ----------
+    record : numpy.ndarray
+        The structured record (module docstring).
+    warnings : tuple of StatusWarning
+        Every fmi2Warning an FMU returned (the run went on).
+    ended_by : str or None
+        The component that ended the simulation itself (fmi2Discard with
+        fmi2Terminated true and no error logged), None when the run reached t_end.
+    ended_at : float or None
+        The communication point from which that component refused to step.
+    reason : str
+        That component's logged messages.
+    """
+
+    record: np.ndarray
+    warnings: tuple[StatusWarning, ...] = ()
+    ended_by: str | None = None
+    ended_at: float | None = None
+    reason: str = ""
+
+
 class _Failure(Exception):
-    """An FMI status other than OK in the hot loop (converted to SimulationError)."""
+    """An FMI status other than OK or Warning in the hot loop (converted to SimulationError)."""
 
     def __init__(self, index: int, call: str, status: int):
         super().__init__(call)
@@ -226,54 +283,227 @@ def _progress_bar(total: int, enabled: bool):
 
 
 class _Layout:
-    """Buffers and index arrays of one run (built before anything is instantiated)."""
+    """Buffers and index arrays of one run (built before anything is instantiated).
+
+    Real outputs live in one float64 buffer (the hot path); Integer, Enumeration,
+    Boolean and String outputs in one Python list, :attr:`typed_values`.
+    """
 
     def __init__(self, checked: CheckedAssembly):
         self.checked = checked
         names = checked.assembly.component_names
-        offsets, total = {}, 0
+        self.real_outputs = {n: tuple(o for o in checked.outputs[n]
+                                      if checked.type_of(n, o) == "Real") for n in names}
+        self.typed_outputs = {n: tuple(o for o in checked.outputs[n]
+                                       if checked.type_of(n, o) != "Real") for n in names}
+        self.offsets, self.index = {}, {}
+        self.typed_index: dict[tuple[str, str], int] = {}
         for name in names:
-            offsets[name] = total
-            total += len(checked.outputs[name])
-        self.offsets = offsets
+            self.offsets[name] = len(self.index)
+            for out in self.real_outputs[name]:
+                self.index[(name, out)] = len(self.index)
+            for out in self.typed_outputs[name]:
+                self.typed_index[(name, out)] = len(self.typed_index)
+        total = len(self.index)
         self.buffer = (fmi2Real * max(total, 1))()
         self.values = np.ctypeslib.as_array(self.buffer)[:total]
-        index = {
-            (name, out): offsets[name] + i
-            for name in names
-            for i, out in enumerate(checked.outputs[name])
-        }
+        self.typed_values: list = [None] * len(self.typed_index)
         self.in_index = {
-            name: np.array([index[(s, o)] for _, s, o in checked.sources[name]], dtype=np.intp)
+            name: np.array([self.index[(s, o)] for i, s, o in checked.sources[name]
+                            if checked.type_of(name, i) == "Real"], dtype=np.intp)
             for name in names
         }
-        self.rec_index = np.array([index[c] for c in checked.columns], dtype=np.intp)
-        self.interval_cols = np.array(
-            [1 + j for j, c in enumerate(checked.columns) if checked.is_interval(*c)],
-            dtype=np.intp,
-        )
+        self._columns(checked)
         self.dtype = record_dtype(checked)
-        self.rec = np.empty((checked.n_steps + 1, 1 + len(checked.columns)), dtype=np.float64)
+
+    def _columns(self, checked: CheckedAssembly) -> None:
+        real = [c for c in checked.columns if checked.type_of(*c) == "Real"]
+        typed = [c for c in checked.columns if checked.type_of(*c) != "Real"]
+        self.rec_index = np.array([self.index[c] for c in real], dtype=np.intp)
+        self.typed_rec_index = tuple(self.typed_index[c] for c in typed)
+        self.interval_cols = np.array(
+            [1 + j for j, c in enumerate(real) if checked.is_interval(*c)], dtype=np.intp
+        )
+        self.rec = np.empty((checked.n_steps + 1, 1 + len(real)), dtype=np.float64)
+        self.typed_rows: list | None = [] if typed else None
+        self.real_columns = tuple(f"{c}.{o}" for c, o in real)
+        self.typed_columns = tuple(f"{c}.{o}" for c, o in typed)
 
     def output_array(self, name: str):
         """A ctypes view of the component's slice of the shared output buffer."""
-        n = len(self.checked.outputs[name])
+        n = len(self.real_outputs[name])
         if not n:
             return None
         return (fmi2Real * n).from_buffer(self.buffer, self.offsets[name] * 8)
+
+    def take_row(self, k: int) -> None:
+        """Row k of the record from the current values (outside the hot loop)."""
+        self.values.take(self.rec_index, None, self.rec[k, 1:], "clip")
+        if self.typed_rows is not None:
+            self.take_typed_row()
+
+    def take_typed_row(self) -> None:
+        """Append the typed columns' current values to :attr:`typed_rows`."""
+        values = self.typed_values
+        self.typed_rows.append([values[j] for j in self.typed_rec_index])
 
     def result(self, rows: int, copy: bool) -> np.ndarray:
         """Finish rows 0 ... rows-1 (time column, interval shift) as a structured array."""
         checked = self.checked
         rec = self.rec[:rows]
-        if copy:
+        if copy or self.typed_rows is not None:
             rec = rec.copy()
         rec[:, 0] = checked.t_start + np.arange(rows, dtype=np.float64) * checked.step
         shift_interval_columns(rec, self.interval_cols)
-        return rec.view(self.dtype).reshape(rows)
+        if self.typed_rows is None:
+            return rec.view(self.dtype).reshape(rows)
+        return self._typed_result(rec, rows)
+
+    def _typed_result(self, rec: np.ndarray, rows: int) -> np.ndarray:
+        typed = self.typed_rows[:rows]
+        strings = [len(v) for row in typed for v in row if isinstance(v, str)]
+        dtype = record_dtype(self.checked, max(strings, default=1))
+        out = np.empty(rows, dtype=dtype)
+        out["time"] = rec[:, 0]
+        for j, name in enumerate(self.real_columns, start=1):
+            out[name] = rec[:, j]
+        for j, name in enumerate(self.typed_columns):
+            out[name] = [row[j] for row in typed]
+        return out
+
+
+class _Step(NamedTuple):
+    """One component's calls in one step (unpacked as a tuple in the hot loop)."""
+
+    comp: int
+    n_in: int
+    in_vr: object
+    in_arr: object
+    in_idx: np.ndarray
+    in_view: np.ndarray
+    set_real: object
+    do_step: object
+    step: float
+    get_real: object
+    n_out: int
+    out_vr: object
+    out_arr: object
+    index: int
+    typed: _TypedIO | None
+
+
+class _Get(NamedTuple):
+    """One component's output read after a Jacobi step."""
+
+    comp: int
+    get_real: object
+    n_out: int
+    out_vr: object
+    out_arr: object
+    index: int
+    typed: _TypedIO | None
+
+
+class _TypedIO:
+    """A component's connected typed inputs and read typed outputs (slow path)."""
+
+    __slots__ = ("_in", "_in_src", "_out", "_out_dst", "_values")
+
+    def __init__(self, inst: FMUInstance, layout: _Layout, checked: CheckedAssembly):
+        name = inst.name
+        ins = [(i, s, o) for i, s, o in checked.sources[name]
+               if checked.type_of(name, i) != "Real"]
+        outs = layout.typed_outputs[name]
+        self._values = layout.typed_values
+        self._in = inst.typed_ports([i for i, _, _ in ins]) if ins else None
+        self._in_src = [layout.typed_index[(s, o)] for _, s, o in ins]
+        self._out = inst.typed_ports(outs) if outs else None
+        self._out_dst = [layout.typed_index[(name, o)] for o in outs]
+
+    @classmethod
+    def make(cls, inst, layout, checked) -> _TypedIO | None:
+        """None for a component that exchanges and records Real values only."""
+        io = cls(inst, layout, checked)
+        return io if io._in is not None or io._out is not None else None
+
+    def set(self, time: float) -> None:
+        """Set the typed inputs from the current values of their sources."""
+        if self._in is not None:
+            values = self._values
+            self._in.set([values[j] for j in self._in_src], time)
+
+    def get(self, time: float) -> None:
+        """Read the typed outputs into the shared list."""
+        if self._out is not None:
+            values = self._values
+            for j, value in zip(self._out_dst, self._out.get(time), strict=True):
+                values[j] = value
+
+
+class _Propagation:
+    """Set inputs and re-read outputs in dependency order, without stepping."""
+
+    def __init__(self, ops: Sequence[PortOp], instances: Mapping[str, FMUInstance],
+                 layout: _Layout, checked: CheckedAssembly):
+        self.calls = [self._compile(op, instances[op.component], layout, checked)
+                      for op in ops]
+
+    @staticmethod
+    def _compile(op: PortOp, inst: FMUInstance, layout: _Layout, checked: CheckedAssembly):
+        name = op.component
+        real = [n for n in op.names if checked.type_of(name, n) == "Real"]
+        typed = [n for n in op.names if checked.type_of(name, n) != "Real"]
+        sources = {i: (s, o) for i, s, o in checked.sources[name]}
+        if op.kind == "set":
+            idx = np.array([layout.index[sources[i]] for i in real], dtype=np.intp)
+            typed_idx = [layout.typed_index[sources[i]] for i in typed]
+        else:
+            idx = np.array([layout.index[(name, o)] for o in real], dtype=np.intp)
+            typed_idx = [layout.typed_index[(name, o)] for o in typed]
+        vr = (fmi2ValueReference * max(len(real), 1))(
+            *[checked.infos[name].variables[n].value_reference for n in real])
+        array = (fmi2Real * max(len(real), 1))()
+        ports = inst.typed_ports(typed) if typed else None
+        view = np.ctypeslib.as_array(array)[:len(real)]
+        return (op.kind, inst, len(real), vr, array, view, idx, ports, typed_idx)
+
+    def __call__(self, time: float, layout: _Layout) -> None:
+        values, typed_values = layout.values, layout.typed_values
+        for kind, inst, n, vr, array, view, idx, ports, typed_idx in self.calls:
+            if kind == "set":
+                if n:
+                    values.take(idx, None, view, "clip")
+                    inst.check("fmi2SetReal", inst.set_real(inst.component, vr, n, array), time)
+                if ports is not None:
+                    ports.set([typed_values[j] for j in typed_idx], time)
+            else:
+                if n:
+                    inst.check("fmi2GetReal", inst.get_real(inst.component, vr, n, array), time)
+                    values[idx] = view
+                if ports is not None:
+                    for j, value in zip(typed_idx, ports.get(time), strict=True):
+                        typed_values[j] = value
+
+
+class _Where:
+    """Where a run is, for the messages of failures outside the FMI calls."""
+
+    __slots__ = ("call", "component", "k", "rows", "time")
+
+    def __init__(self, t0: float):
+        self.component: str | None = None
+        self.call = "instantiation"
+        self.time = t0
+        self.rows = 0
+        self.k = 0
 
 
 def simulate(checked: CheckedAssembly, progress: bool = False) -> np.ndarray:
+    """Run a checked assembly and return its record (see :func:`execute`)."""
+    return execute(checked, progress).record
+
+
+def execute(checked: CheckedAssembly, progress: bool = False) -> Outcome:
     """Run a checked assembly (see the module docstring for the timing).
 
     Parameters
@@ -285,146 +515,250 @@ def simulate(checked: CheckedAssembly, progress: bool = False) -> np.ndarray:
 
     Returns
     -------
-    numpy.ndarray
-        The structured record.
+    Outcome
+        The record, the warnings, and whether an FMU ended the simulation itself.
 
     Raises
     ------
     SimulationError
     """
     layout = _Layout(checked)
-    assembly = checked.assembly
-    order = checked.order
-    t0, h, n_steps = checked.t_start, checked.step, checked.n_steps
-    every = {c.name: c.every for c in assembly.components}
-    rows = 0  # record rows taken so far
-    k = 0
-    where: list = [None, "instantiation", t0]  # component, call, time (outside the loop)
+    where = _Where(checked.t_start)
     instances: dict[str, FMUInstance] = {}
     try:
         with ExitStack() as stack:
-            for comp in assembly.components:
-                name = comp.name
-                where[0] = name
-                instances[name] = stack.enter_context(
-                    FMUInstance(
-                        name,
-                        checked.infos[name],
-                        inputs=[i for i, _, _ in checked.sources[name]],
-                        outputs=checked.outputs[name],
-                        output_array=layout.output_array(name),
-                    )
-                )
-            for phase in ("setup", "parameters", "enter", "exit", "get", "set"):
-                for name in order:
-                    where[0], where[1] = name, phase
-                    inst = instances[name]
-                    if phase == "setup":
-                        inst.setup_experiment(t0, checked.t_end)
-                    elif phase == "parameters":
-                        inst.set_parameters(checked.parameters[name])
-                    elif phase == "enter":
-                        inst.enter_initialization_mode()
-                    elif phase == "exit":
-                        inst.exit_initialization_mode()
-                    elif phase == "get":
-                        inst.get_outputs(t0)
-                    else:  # the single initial transfer
-                        layout.values.take(layout.in_index[name], out=inst.in_values)
-                        inst.set_inputs(t0)
-            where[0], where[1] = None, "step"
-
-            # -- plans: one tuple of per-component entries per phase k % period ----------
-            period = math.lcm(*every.values())
-            entries = []
-            for i, name in enumerate(order):
-                inst = instances[name]
-                entries.append((
-                    inst.component, inst.n_in, inst.in_vr, inst.in_array,
-                    layout.in_index[name], inst.in_values, inst.set_real, inst.do_step_raw,
-                    every[name] * h, inst.get_real, inst.n_out, inst.out_vr, inst.out_array,
-                    i, every[name],
-                ))
-            plans = tuple(
-                tuple(e[:-1] for e in entries if phase % e[-1] == 0) for phase in range(period)
-            )
-            gets = tuple(
-                tuple((e[0], e[9], e[10], e[11], e[12], e[13]) for e in plan if e[10])
-                for plan in plans
-            )
-            vtake = layout.values.take
-            rec_rows = layout.rec[:, 1:]
-            rec_index = layout.rec_index
-            jacobi = checked.ordering == "jacobi"
-            bar = _progress_bar(n_steps, progress)
-            block = _PROGRESS_BLOCK if bar is not None else max(n_steps, 1)
-            try:
-                for k0 in range(0, n_steps, block):
-                    k1 = min(k0 + block, n_steps)
-                    if jacobi:
-                        for k in range(k0, k1):
-                            vtake(rec_index, None, rec_rows[k], "clip")
-                            rows = k + 1
-                            t = t0 + k * h
-                            phase = k % period
-                            for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real,
-                                 do_step, step, _g, _no, _ovr, _oarr, i) in plans[phase]:
-                                if n_in:
-                                    vtake(in_idx, None, in_view, "clip")
-                                    status = set_real(comp, in_vr, n_in, in_arr)
-                                    if status:
-                                        raise _Failure(i, "fmi2SetReal", status)
-                                status = do_step(comp, t, step, 1)
-                                if status:
-                                    raise _Failure(i, "fmi2DoStep", status)
-                            for comp, get_real, n_out, out_vr, out_arr, i in gets[phase]:
-                                status = get_real(comp, out_vr, n_out, out_arr)
-                                if status:
-                                    raise _Failure(i, "fmi2GetReal", status)
-                    else:
-                        for k in range(k0, k1):
-                            vtake(rec_index, None, rec_rows[k], "clip")
-                            rows = k + 1
-                            t = t0 + k * h
-                            for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real,
-                                 do_step, step, get_real, n_out, out_vr, out_arr,
-                                 i) in plans[k % period]:
-                                if n_in:
-                                    vtake(in_idx, None, in_view, "clip")
-                                    status = set_real(comp, in_vr, n_in, in_arr)
-                                    if status:
-                                        raise _Failure(i, "fmi2SetReal", status)
-                                status = do_step(comp, t, step, 1)
-                                if status:
-                                    raise _Failure(i, "fmi2DoStep", status)
-                                if n_out:
-                                    status = get_real(comp, out_vr, n_out, out_arr)
-                                    if status:
-                                        raise _Failure(i, "fmi2GetReal", status)
-                    if bar is not None:
-                        bar.update(k1 - k0)
-            except _Failure as failure:
-                # inside the `with`: the instance learns of Error/Fatal before it is freed
-                name = order[failure.index]
-                raise instances[name].error(failure.call, failure.status, t0 + k * h) from None
-            finally:
-                if bar is not None:
-                    bar.close()
-            vtake(rec_index, None, rec_rows[n_steps], "clip")
-            rows = n_steps + 1
+            for comp in checked.assembly.components:
+                where.component = comp.name
+                instances[comp.name] = stack.enter_context(_instance(comp.name, checked, layout))
+            _initialise(checked, layout, instances, where)
+            where.component, where.call = None, "step"
+            ended = _step_all(checked, layout, instances, where, progress)
     except FMUError as exc:
-        raise _simulation_error(layout, rows, exc, t0) from exc
+        raise _simulation_error(layout, where.rows, exc, checked.t_start) from exc
     except Exception as exc:
-        in_loop = where[1] == "step"
-        time = t0 + k * h if in_loop else where[2]
-        reason = f"{type(exc).__name__}: {exc}"
-        component = where[0]
-        message = format_failure(component or "master", f"master ({where[1]})", None, time,
-                                 None, reason)
-        raise SimulationError(
-            message, layout.result(rows, copy=True), component, where[1], time, None, reason
-        ) from exc
-    return layout.result(rows, copy=False)
+        raise _python_failure(layout, where, checked, exc) from exc
+    warnings = tuple(w for inst in instances.values() for w in inst.warnings)
+    record = layout.result(where.rows, copy=False)
+    if ended is None:
+        return Outcome(record, warnings)
+    name, time = ended
+    return Outcome(record, warnings, name, time, instances[name].reason())
+
+
+def _instance(name: str, checked: CheckedAssembly, layout: _Layout) -> FMUInstance:
+    real_in = [i for i, _, _ in checked.sources[name] if checked.type_of(name, i) == "Real"]
+    return FMUInstance(name, checked.infos[name], inputs=real_in,
+                       outputs=layout.real_outputs[name],
+                       output_array=layout.output_array(name))
+
+
+def _read_all(checked, layout, instances, where, time) -> None:
+    for name in checked.order:
+        where.component, where.call = name, "get"
+        inst = instances[name]
+        inst.get_outputs(time)
+        typed = _TypedIO.make(inst, layout, checked)
+        if typed is not None:
+            typed.get(time)
+
+
+def _initialise(checked: CheckedAssembly, layout: _Layout,
+                instances: Mapping[str, FMUInstance], where: _Where) -> None:
+    """Start values, initialisation mode, propagation, exit, read and propagate again."""
+    t0 = checked.t_start
+    propagate = _Propagation(checked.init_propagation, instances, layout, checked)
+    for phase in ("setup", "parameters", "enter"):
+        for name in checked.order:
+            where.component, where.call = name, phase
+            inst = instances[name]
+            if phase == "setup":
+                inst.setup_experiment(t0, checked.t_end)
+            elif phase == "parameters":
+                inst.set_parameters(checked.parameters[name])
+            else:
+                inst.enter_initialization_mode()
+    _read_all(checked, layout, instances, where, t0)
+    where.component, where.call = None, "propagation"
+    propagate(t0, layout)
+    for name in checked.order:
+        where.component, where.call = name, "exit"
+        instances[name].exit_initialization_mode()
+    _read_all(checked, layout, instances, where, t0)
+    where.component, where.call = None, "propagation"
+    propagate(t0, layout)
+
+
+def _plans(checked: CheckedAssembly, layout: _Layout, instances: Mapping[str, FMUInstance]):
+    """Per phase k % period: the components that step, and their reads (for Jacobi)."""
+    every = {c.name: c.every for c in checked.assembly.components}
+    period = math.lcm(*every.values())
+    steps = []
+    for i, name in enumerate(checked.order):
+        inst = instances[name]
+        steps.append(_Step(
+            inst.component, inst.n_in, inst.in_vr, inst.in_array, layout.in_index[name],
+            inst.in_values, inst.set_real, inst.do_step_raw, every[name] * checked.step,
+            inst.get_real, inst.n_out, inst.out_vr, inst.out_array, i,
+            _TypedIO.make(inst, layout, checked),
+        ))
+    plans = tuple(
+        tuple(e for e in steps if phase % every[checked.order[e.index]] == 0)
+        for phase in range(period)
+    )
+    gets = tuple(
+        tuple(_Get(e.comp, e.get_real, e.n_out, e.out_vr, e.out_arr, e.index, e.typed)
+              for e in plan if e.n_out or e.typed is not None)
+        for plan in plans
+    )
+    return period, plans, gets
+
+
+def _step_all(checked, layout, instances, where, progress) -> tuple[str, float] | None:
+    """Step from t_0 to t_N; returns (component, time) if an FMU ended the simulation."""
+    order = checked.order
+    n_steps = checked.n_steps
+    period, plans, gets = _plans(checked, layout, instances)
+    step_propagation = None
+    if checked.step_propagation and checked.ordering != "jacobi":
+        step_propagation = _Propagation(checked.step_propagation, instances, layout, checked)
+    statuses = _Statuses([instances[n] for n in order])
+    loop = _jacobi_loop if checked.ordering == "jacobi" else _gauss_seidel_loop
+    bar = _progress_bar(n_steps, progress)
+    block = _PROGRESS_BLOCK if bar is not None else max(n_steps, 1)
+    try:
+        for k0 in range(0, n_steps, block):
+            k1 = min(k0 + block, n_steps)
+            loop(k0, k1, checked, layout, plans, gets, period, statuses, step_propagation,
+                 where)
+            if bar is not None:
+                bar.update(k1 - k0)
+    except _Failure as failure:
+        # inside the `with`: the instance learns of Error/Fatal before it is freed
+        inst = instances[order[failure.index]]
+        time = checked.t_start + where.k * checked.step
+        if statuses.ended(failure, inst):
+            return inst.name, time
+        raise inst.error(failure.call, failure.status, time) from None
+    finally:
+        if bar is not None:
+            bar.close()
+    layout.take_row(n_steps)
+    where.rows = n_steps + 1
+    return None
+
+
+class _Statuses:
+    """What a status other than OK does in the hot loop: Warning goes on, the rest stops."""
+
+    def __init__(self, instances: Sequence[FMUInstance]):
+        self.instances = instances
+        self.mark = 0  # LOG_SEQ before the step being run
+
+    def __call__(self, index: int, call: str, status: int, time: float) -> None:
+        if status == _WARNING:
+            self.instances[index].note_warning(call, time)
+            return
+        raise _Failure(index, call, status)
+
+    def ended(self, failure: _Failure, inst: FMUInstance) -> bool:
+        """Whether a doStep's Discard means the FMU ended the simulation itself:
+        fmi2Terminated true and nothing logged at Error level or worse in that step."""
+        if failure.call != "fmi2DoStep" or failure.status != _DISCARD:
+            return False
+        if inst.logged_errors_since(self.mark):
+            return False
+        return inst.terminated()
+
+
+def _gauss_seidel_loop(k0, k1, checked, layout, plans, gets, period, on_status, propagate,
+                       where) -> None:
+    vtake = layout.values.take
+    rec_rows = layout.rec[:, 1:]
+    rec_index = layout.rec_index
+    typed_row = layout.take_typed_row if layout.typed_rows is not None else None
+    t0, h = checked.t_start, checked.step
+    log_seq = LOG_SEQ
+    k = k0
+    try:
+        for k in range(k0, k1):
+            vtake(rec_index, None, rec_rows[k], "clip")
+            if typed_row is not None:
+                typed_row()
+            on_status.mark = log_seq[0]
+            t = t0 + k * h
+            for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real, do_step, step,
+                 get_real, n_out, out_vr, out_arr, i, typed) in plans[k % period]:
+                if n_in:
+                    vtake(in_idx, None, in_view, "clip")
+                    status = set_real(comp, in_vr, n_in, in_arr)
+                    if status:
+                        on_status(i, "fmi2SetReal", status, t)
+                if typed is not None:
+                    typed.set(t)
+                status = do_step(comp, t, step, 1)
+                if status:
+                    on_status(i, "fmi2DoStep", status, t)
+                if n_out:
+                    status = get_real(comp, out_vr, n_out, out_arr)
+                    if status:
+                        on_status(i, "fmi2GetReal", status, t)
+                if typed is not None:
+                    typed.get(t)
+            if propagate is not None:
+                propagate(t + h, layout)
+    finally:
+        where.k, where.rows = k, k + 1
+
+
+def _jacobi_loop(k0, k1, checked, layout, plans, gets, period, on_status, propagate,
+                 where) -> None:
+    vtake = layout.values.take
+    rec_rows = layout.rec[:, 1:]
+    rec_index = layout.rec_index
+    typed_row = layout.take_typed_row if layout.typed_rows is not None else None
+    t0, h = checked.t_start, checked.step
+    log_seq = LOG_SEQ
+    k = k0
+    try:
+        for k in range(k0, k1):
+            vtake(rec_index, None, rec_rows[k], "clip")
+            if typed_row is not None:
+                typed_row()
+            on_status.mark = log_seq[0]
+            t = t0 + k * h
+            phase = k % period
+            for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real, do_step, step,
+                 _g, _no, _ovr, _oarr, i, typed) in plans[phase]:
+                if n_in:
+                    vtake(in_idx, None, in_view, "clip")
+                    status = set_real(comp, in_vr, n_in, in_arr)
+                    if status:
+                        on_status(i, "fmi2SetReal", status, t)
+                if typed is not None:
+                    typed.set(t)
+                status = do_step(comp, t, step, 1)
+                if status:
+                    on_status(i, "fmi2DoStep", status, t)
+            for comp, get_real, n_out, out_vr, out_arr, i, typed in gets[phase]:
+                if n_out:
+                    status = get_real(comp, out_vr, n_out, out_arr)
+                    if status:
+                        on_status(i, "fmi2GetReal", status, t)
+                if typed is not None:
+                    typed.get(t)
+    finally:
+        where.k, where.rows = k, k + 1
+
+
+def _python_failure(layout: _Layout, where: _Where, checked: CheckedAssembly,
+                    exc: Exception) -> SimulationError:
+    in_loop = where.call == "step"
+    time = checked.t_start + where.k * checked.step if in_loop else where.time
+    reason = f"{type(exc).__name__}: {exc}"
+    message = format_failure(where.component or "master", f"master ({where.call})", None,
+                             time, None, reason)
+    return SimulationError(message, layout.result(where.rows, copy=True), where.component,
+                           where.call, time, None, reason)
 
 
 def _simulation_error(
