@@ -1,14 +1,28 @@
-"""Human-readable description of an FMU: ports, units, parameters, defaults."""
+"""Human-readable description of an FMU: ports, types, units, parameters, defaults,
+direct feedthrough and the variables that take start values."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+from orchestrator.cosim.fmu import fmu_info
+
+
+def _feeds(info, name: str) -> str:
+    declared = info.dependencies.get(name)
+    inputs = info.feedthrough(name)
+    if not inputs:
+        return "no feedthrough"
+    suffix = " (no dependencies declared: every input)" if declared is None else ""
+    return f"feeds through from {' '.join(inputs)}{suffix}"
+
 
 def describe(path: Path) -> str:
+    """The text ``quadfmu info`` prints for one FMU."""
     from fmpy import read_model_description
 
     md = read_model_description(str(path), validate=False)
+    info = fmu_info(path)
     lines = [
         f"{md.modelName}  ({Path(path).name}, FMI {md.fmiVersion}, {md.generationTool})",
         f"  {md.description or ''}".rstrip(),
@@ -18,11 +32,15 @@ def describe(path: Path) -> str:
         de = md.defaultExperiment
         lines.append(f"  default experiment: start {de.startTime}, stop {de.stopTime}, "
                      f"step {de.stepSize}")
-    groups = {"input": [], "output": [], "parameter": []}
+    groups = {"input": [], "output": [], "parameter": [], "state": []}
     for v in md.modelVariables:
         if v.causality in groups:
             groups[v.causality].append(v)
-    for title, key in (("Inputs", "input"), ("Outputs", "output"), ("Parameters", "parameter")):
+        elif v.initial in ("exact", "approx") and v.variability != "constant":
+            groups["state"].append(v)
+    titles = (("Inputs", "input"), ("Outputs", "output"), ("Parameters", "parameter"),
+              ("Other start values (initial exact/approx)", "state"))
+    for title, key in titles:
         vs = groups[key]
         lines.append(f"\n{title} ({len(vs)}):")
         w = max((len(v.name) for v in vs), default=4)
@@ -30,5 +48,6 @@ def describe(path: Path) -> str:
             unit = v.unit or ("-" if v.type != "Real" else "")
             start = "" if v.start is None else str(v.start)
             desc = v.description or ""
-            lines.append(f"  {v.name:<{w}}  {v.type:<7} {unit:<8} {start:>12}  {desc}")
+            extra = f"  [{_feeds(info, v.name)}]" if key == "output" else ""
+            lines.append(f"  {v.name:<{w}}  {v.type:<11} {unit:<8} {start:>12}  {desc}{extra}")
     return "\n".join(lines)

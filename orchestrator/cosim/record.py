@@ -17,6 +17,7 @@ NPZ
 
 from __future__ import annotations
 
+import csv
 import io
 import json
 import os
@@ -81,8 +82,26 @@ def _from_2d(names: tuple[str, ...], values: np.ndarray) -> np.ndarray:
     return values.view(dtype).reshape(values.shape[0])
 
 
+def _is_float_record(result: np.ndarray) -> bool:
+    return all(result.dtype[n] == np.float64 for n in result.dtype.names)
+
+
+def _format_column(column: np.ndarray) -> list[str]:
+    kind = column.dtype.kind
+    if kind == "f":
+        return ["" if np.isnan(v) else f"{v:.17g}" for v in column.tolist()]
+    if kind == "b":
+        return ["1" if v else "0" for v in column.tolist()]
+    if kind in "iu":
+        return [str(v) for v in column.tolist()]
+    return [str(v) for v in column.tolist()]
+
+
 def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     """Write a record as CSV (header, ``%.17g``, NaN as an empty field), atomically.
+
+    Integer and Enumeration columns are written as integers, Boolean as 1 and 0, String
+    columns as text, quoted where needed (the :mod:`csv` module's rules).
 
     Parameters
     ----------
@@ -94,10 +113,15 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     -------
     Path
     """
-    names, values = to_2d(result)
+    names = result.dtype.names
+    if names is None or result.ndim != 1:
+        raise ValueError("expected a 1-D structured array")
     for name in names:
         if "," in name or "\n" in name or '"' in name:
             raise ValueError(f"field name {name!r} cannot be written to this CSV")
+    if not _is_float_record(result):
+        return _write_typed_csv(result, path)
+    names, values = to_2d(result)
     text = io.StringIO()
     if values.size:
         np.savetxt(text, values, fmt="%.17g", delimiter=",")
@@ -106,10 +130,21 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     return atomic_write_with(path, lambda handle: handle.write(data))
 
 
-def read_csv(path: str | os.PathLike) -> np.ndarray:
-    """Read a CSV written by :func:`write_csv` back into a structured float64 array.
+def _write_typed_csv(result: np.ndarray, path) -> Path:
+    columns = [_format_column(result[name]) for name in result.dtype.names]
+    text = io.StringIO()
+    writer = csv.writer(text, lineterminator="\n")
+    writer.writerow(result.dtype.names)
+    writer.writerows(zip(*columns, strict=True))
+    data = text.getvalue().encode("utf-8")
+    return atomic_write_with(path, lambda handle: handle.write(data))
 
-    Empty fields, ``nan`` and ``NaN`` read as NaN.
+
+def read_csv(path: str | os.PathLike) -> np.ndarray:
+    """Read a CSV written by :func:`write_csv` back into a structured array.
+
+    Empty fields, ``nan`` and ``NaN`` read as NaN. A file of numbers reads as float64
+    columns; a column holding text (a String output) reads as a unicode column.
     """
     text = Path(path).read_text(encoding="utf-8")
     header, _, body = text.partition("\n")
@@ -119,11 +154,30 @@ def read_csv(path: str | os.PathLike) -> np.ndarray:
     lines = body[:-1] if body.endswith("\n") else body
     if not lines and len(names) > 1:
         return _from_2d(names, np.empty((0, len(names))))
-    lines = _EMPTY_FIELD.sub("nan", lines)
-    values = np.loadtxt(io.StringIO(lines), delimiter=",", dtype=np.float64, ndmin=2)
+    try:
+        values = np.loadtxt(io.StringIO(_EMPTY_FIELD.sub("nan", lines)), delimiter=",",
+                            dtype=np.float64, ndmin=2)
+    except ValueError:
+        return _read_typed_csv(text, path)
     if values.shape[1] != len(names):
         raise ValueError(f"{path}: {values.shape[1]} columns for {len(names)} names")
     return _from_2d(names, values)
+
+
+def _read_typed_csv(text: str, path) -> np.ndarray:
+    rows = list(csv.reader(io.StringIO(text)))
+    names, rows = tuple(rows[0]), rows[1:]
+    columns = []
+    for j in range(len(names)):
+        cells = [row[j] for row in rows]
+        try:
+            columns.append(np.array([float(c) if c else np.nan for c in cells]))
+        except ValueError:
+            columns.append(np.array(cells, dtype=str))
+    out = np.empty(len(rows), dtype=[(n, c.dtype) for n, c in zip(names, columns, strict=True)])
+    for name, column in zip(names, columns, strict=True):
+        out[name] = column
+    return out
 
 
 def write_npz(

@@ -185,6 +185,12 @@ def _format_value(value: object, type_: str) -> str:
     return str(value)
 
 
+def _ssp_type(fmi_type: str) -> str:
+    """The SSP type of an FMI type: Enumeration is carried as Integer (as the master
+    carries it), the others keep their name."""
+    return "Integer" if fmi_type == "Enumeration" else fmi_type
+
+
 def _annotation(parent: ET.Element, prefix: str, local: str, attrib: Mapping[str, str]):
     annotations = ET.SubElement(parent, _q(prefix, "Annotations"))
     annotation = ET.SubElement(annotations, _q("ssc", "Annotation"), type=ANNOTATION_TYPE)
@@ -244,14 +250,14 @@ def dumps_ssd(assembly: Assembly) -> bytes:
         element = ET.SubElement(elements, _q("ssd", "Component"), attrib)
         connectors = ET.SubElement(element, _q("ssd", "Connectors"))
         for var in info.variables.values():
-            if var.causality not in ("input", "output") or var.type != "Real":
+            if var.causality not in ("input", "output"):
                 continue
             conn = ET.SubElement(connectors, _q("ssd", "Connector"),
                                  {"name": var.name, "kind": var.causality})
-            real = ET.SubElement(conn, _q("ssc", "Real"))
-            unit = parse_unit(var.unit) if var.unit else None
+            typed = ET.SubElement(conn, _q("ssc", _ssp_type(var.type)))
+            unit = parse_unit(var.unit) if var.unit and var.type == "Real" else None
             if unit is not None:
-                real.set("unit", unit.name)
+                typed.set("unit", unit.name)
                 units[unit.name] = unit
         if not len(connectors):
             element.remove(connectors)
@@ -264,12 +270,7 @@ def dumps_ssd(assembly: Assembly) -> bytes:
                                  {"version": "1.0", "name": comp.name})
             plist = ET.SubElement(pset, _q("ssv", "Parameters"))
             for pname, value in params.items():
-                type_ = info.variables[pname].type
-                if type_ not in _TYPES:
-                    raise AssemblyError(
-                        f"component {comp.name!r}: parameter {pname!r} is {type_}; an SSP "
-                        "parameter set here holds Real, Integer, Boolean or String"
-                    )
+                type_ = _ssp_type(info.variables[pname].type)
                 par = ET.SubElement(plist, _q("ssv", "Parameter"), {"name": pname})
                 ET.SubElement(par, _q("ssv", type_), {"value": _format_value(value, type_)})
         attrib = {"every": str(comp.every)}
@@ -569,9 +570,7 @@ class _Reader:
                                            "ssc:Binary", "ssd:ConnectorGeometry",
                                            "ssd:Annotations"))
             type_ = _label(types[0].tag).partition(":")[2] if types else None
-            if kind != "parameter" and type_ not in (None, "Real"):
-                raise self.refuse(here, f"type ssc:{type_} (inputs and outputs are Real)")
-            if type_ in ("Enumeration", "Binary"):
+            if type_ == "Binary" or (kind == "parameter" and type_ == "Enumeration"):
                 raise self.refuse(here, f"type ssc:{type_}")
             unit = types[0].get("unit") if types else None
             out[name] = _Connector(name, kind, type_, unit)
@@ -745,6 +744,12 @@ class _Reader:
                     raise AssemblyError(
                         f"{self.archive}: {where}: connector {conn.name!r} ({conn.kind}) is not "
                         f"a{'n' if conn.kind[0] in 'io' else ''} {conn.kind} of {info.path.name}"
+                    )
+                if conn.type is not None and _ssp_type(conn.type) != _ssp_type(var.type):
+                    raise AssemblyError(
+                        f"{self.archive}: {where}: connector {conn.name!r} is ssc:{conn.type}, "
+                        f"but {info.path.name} declares {conn.name!r} {var.type} (SSP types "
+                        "must match the FMU's; Enumeration and Integer count as alike)"
                     )
             for pname, (_, _, unit) in params[comp.name].items():
                 var = info.variables.get(pname)

@@ -276,9 +276,10 @@ REFUSED = {
         ("</ssd:ParameterValues>",
          '</ssd:ParameterValues><ssd:ParameterMapping source="resources/m.ssm" />'),
         "<ssd:ParameterMapping>"),
-    "integer output": (
+    "connector type unlike the FMU's": (
         ('<ssd:Connector name="xd" kind="output">\n            <ssc:Real unit="m" />',
-         '<ssd:Connector name="xd" kind="output"><ssc:Integer />'), "type ssc:Integer"),
+         '<ssd:Connector name="xd" kind="output"><ssc:Integer />'),
+        "connector 'xd' is ssc:Integer, but Trajectory.fmu declares 'xd' Real"),
     "system connectors": (
         ('<ssd:Elements>', '<ssd:Connectors><ssd:Connector name="u" kind="input">'
                            '<ssc:Real /></ssd:Connector></ssd:Connectors><ssd:Elements>'),
