@@ -102,10 +102,14 @@ _C_MODEL = """<?xml version="1.0" encoding="UTF-8"?>
   guid="{5f0e1d2c-11aa-4b6b-9c1e-0000000000b1}" variableNamingConvention="flat">
   <CoSimulation modelIdentifier="QfT11CStatus" canHandleVariableCommunicationStepSize="true"/>
   <ModelVariables>
-    <ScalarVariable name="u" valueReference="0" causality="input"><Real start="0"/></ScalarVariable>
-    <ScalarVariable name="y" valueReference="1" causality="output" initial="calculated"><Real/></ScalarVariable>
-    <ScalarVariable name="warn_every" valueReference="2" causality="parameter" variability="fixed"><Integer start="0"/></ScalarVariable>
-    <ScalarVariable name="error_at" valueReference="3" causality="parameter" variability="fixed"><Real start="-1"/></ScalarVariable>
+    <ScalarVariable name="u" valueReference="0" causality="input">
+      <Real start="0"/></ScalarVariable>
+    <ScalarVariable name="y" valueReference="1" causality="output" initial="calculated">
+      <Real/></ScalarVariable>
+    <ScalarVariable name="warn_every" valueReference="2" causality="parameter"
+      variability="fixed"><Integer start="0"/></ScalarVariable>
+    <ScalarVariable name="error_at" valueReference="3" causality="parameter"
+      variability="fixed"><Real start="-1"/></ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs><Unknown index="2" dependencies=""/></Outputs>

@@ -50,7 +50,8 @@ class QfT11Types(Fmi2Slave):
                                        variability=_DISCRETE, initial=calc))
 
     def exit_initialization_mode(self):
-        self.y_real, self.y_int, self.y_bool = float(self.p_real), int(self.p_int), bool(self.p_bool)
+        self.y_real, self.y_int = float(self.p_real), int(self.p_int)
+        self.y_bool = bool(self.p_bool)
         self.y_str, self.y_enum = str(self.p_str), int(self.p_enum)
 
     def do_step(self, current_time, step_size):
