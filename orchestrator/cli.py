@@ -54,36 +54,68 @@ def cmd_info(args) -> int:
 
 
 # -- simulate ---------------------------------------------------------------
-def cmd_simulate(args) -> int:
-    from orchestrator.cosim import assembly as asm
-    from orchestrator.cosim import master, record
+def _prepare_simulation(args):
+    """Load, swap, override and check the assembly; decide the metrics (before the run)."""
+    from orchestrator.cosim import master
     from orchestrator.cosim.load import load_assembly
     from orchestrator.study import report
 
+    a = load_assembly(args.assembly, check=False)
+    a = apply_swaps(a, args.position, args.attitude)
+    options = master.RunOptions(params=parse_sets(args.set), t_end=args.t_end, dt=args.dt,
+                                ordering=args.ordering, fmu_dir=args.fmu_dir)
+    checked = master.prepare(a, options)
+    return checked, report.metrics_plan(checked)
+
+
+def _run_simulation(checked):
+    """Run; returns (record, outcome or None, SimulationError or None)."""
+    from orchestrator.cosim import master
+
     try:
-        a = load_assembly(args.assembly)
-        a = apply_swaps(a, args.position, args.attitude)
-        params = parse_sets(args.set)
+        outcome = master.execute(checked, progress=True)
+    except master.SimulationError as e:
+        return e.result, None, e
+    return outcome.record, outcome, None
+
+
+def _run_info(args, checked, wall, outcome, failed) -> dict:
+    info = {"assembly": str(args.assembly), "wall_time_s": wall, "ordering": args.ordering,
+            "failed": str(failed) if failed else None}
+    if outcome is not None and outcome.warnings:
+        info["warnings"] = len(outcome.warnings)
+        info["warning_messages"] = [str(w) for w in outcome.warnings]
+    if outcome is not None and outcome.ended_by:
+        info["ended_by"], info["ended_at"] = outcome.ended_by, outcome.ended_at
+    return info
+
+
+def cmd_simulate(args) -> int:
+    from orchestrator.cosim import assembly as asm
+    from orchestrator.cosim import record
+    from orchestrator.study import report
+
+    try:
+        checked, plan = _prepare_simulation(args)
     except (ValueError, OSError, asm.AssemblyError) as e:
         return usage_error(str(e))
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "simulate")
     out.mkdir(parents=True, exist_ok=True)
+    for group, reason in plan.left_out:
+        print(f"quadfmu: note: metric {group} left out: {reason}", file=sys.stderr)
     t0 = time.perf_counter()
-    failed = None
-    try:
-        rec = master.run(a, params=params, t_end=args.t_end, dt=args.dt,
-                         ordering=args.ordering, fmu_dir=args.fmu_dir, progress=True)
-    except master.SimulationError as e:
-        failed = e
-        rec = e.result
-    except asm.AssemblyError as e:
-        return usage_error(str(e))
+    rec, outcome, failed = _run_simulation(checked)
     wall = time.perf_counter() - t0
     record.write_csv(rec, out / "result.csv")
-    info = {"assembly": str(args.assembly), "wall_time_s": wall, "ordering": args.ordering,
-            "failed": str(failed) if failed else None}
-    report.simulate_report(rec, out, info)
+    info = _run_info(args, checked, wall, outcome, failed)
+    report.simulate_report(rec, out, info, plan=plan)
     print(f"wrote {out}/result.csv, metrics.json, report.md ({len(rec)} rows, {wall:.1f} s)")
+    if info.get("warnings"):
+        print(f"quadfmu: {info['warnings']} fmi2Warning(s) during the run (see report.md)",
+              file=sys.stderr)
+    if info.get("ended_by"):
+        print(f"quadfmu: notice: component {outcome.ended_by!r} ended the simulation at "
+              f"t = {outcome.ended_at!r} s; the record stops there", file=sys.stderr)
     if failed:
         print(f"quadfmu: simulation failed: {failed}", file=sys.stderr)
         return 1

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -73,19 +74,104 @@ def plot_series(t, series: dict, path: Path, ylabel: str, title: str, sharex=Tru
     plt.close(fig)
 
 
-def simulate_figures(rec, out: Path, roles=mt.DEFAULT_ROLES) -> list[str]:
-    """The figures of one run; returns the file names written."""
+#: The quadrotor metrics of ``simulate``: group -> (roles it needs, columns it needs).
+METRIC_GROUPS = {
+    "position errors (rms_e*, max_abs_e*)": (
+        ("trajectory", "plant"),
+        lambda r: [f"{r.trajectory}.{a}d" for a in mt.AXES] + [f"{r.plant}.{a}" for a in mt.AXES]),
+    "attitude errors (mae_e*, max_abs_e*_after_2s)": (
+        ("trajectory", "position", "plant"),
+        lambda r: [f"{r.position}.phid", f"{r.position}.thetad", f"{r.trajectory}.psid",
+                   f"{r.trajectory}.dpsid"] + [f"{r.plant}.{a}" for a in (*mt.ANGLES, *mt.RATES)]),
+    "control effort (effort_M, saturated_steps*)": (
+        ("plant",),
+        lambda r: [f"{r.plant}.M{a}_act" for a in mt.AXES] + [f"{r.plant}.saturated"]),
+    "chattering (chattering_M)": (
+        ("attitude",), lambda r: [f"{r.attitude}.M{a}" for a in mt.AXES]),
+}
+_POSITION = next(iter(METRIC_GROUPS))
+
+
+@dataclass(frozen=True)
+class MetricsPlan:
+    """Which quadrotor metrics a ``simulate`` run can give, decided before the run.
+
+    Attributes
+    ----------
+    roles : Roles
+        The components that play each role (by the assembly's ``role`` tags).
+    groups : tuple of str
+        The metric groups the assembly and its record allow (keys of METRIC_GROUPS).
+    left_out : tuple of (str, str)
+        The other groups, each with the reason.
+    """
+
+    roles: mt.Roles
+    groups: tuple[str, ...]
+    left_out: tuple[tuple[str, str], ...]
+
+
+def metrics_plan(checked) -> MetricsPlan:
+    """Decide, from a checked assembly (its roles and record columns), which metrics a
+    run will give; the position errors come first (the others are computed with them)."""
+    found = {role: next((c.name for c in checked.assembly.by_role(role)), None)
+             for role in ("trajectory", "position", "attitude", "plant")}
+    roles = mt.Roles(**{k: v or k for k, v in found.items()})
+    columns = {f"{c}.{o}" for c, o in checked.columns}
+    groups, left_out = [], []
+    for group, (needs_roles, needs_columns) in METRIC_GROUPS.items():
+        absent = [r for r in needs_roles if found[r] is None]
+        missing = [c for c in needs_columns(roles) if c not in columns]
+        if absent:
+            left_out.append((group, "the assembly has no component of role "
+                             + ", ".join(repr(r) for r in absent)))
+        elif missing:
+            shown = ", ".join(missing[:4]) + (" ..." if len(missing) > 4 else "")
+            left_out.append((group, f"the record has no column {shown}"))
+        elif group != _POSITION and _POSITION not in groups:
+            left_out.append((group, "computed only with the position errors"))
+        else:
+            groups.append(group)
+    return MetricsPlan(roles, tuple(groups), tuple(left_out))
+
+
+def plot_signals(rec, path: Path) -> bool:
+    """One panel per component with every numeric recorded signal of it; False if none."""
+    names = [n for n in rec.dtype.names[1:] if rec.dtype[n].kind in "fiub"]
+    comps: dict[str, list[str]] = {}
+    for name in names:
+        comps.setdefault(name.partition(".")[0], []).append(name)
+    if not comps:
+        return False
+    t = np.asarray(rec["time"])
+    series = {c: {n.partition(".")[2]: np.asarray(rec[n], dtype=float) for n in cols}
+              for c, cols in comps.items()}
+    plot_series(t, series, path, "", "Recorded signals")
+    return True
+
+
+def simulate_figures(rec, out: Path, roles=mt.DEFAULT_ROLES, groups=None) -> list[str]:
+    """The figures of one run; returns the file names written.
+
+    ``groups`` (from :func:`metrics_plan`) limits the quadrotor figures to what the
+    record holds; None: decide from the record's columns.
+    """
     t = np.asarray(rec["time"])
     files = []
+    if plot_signals(rec, out / "signals.png"):
+        files.append("signals.png")
     pl = roles.plant
-    plot_path(rec, out / "path3d.png", roles)
-    files.append("path3d.png")
-    if _has(rec, f"{roles.trajectory}.xd"):
+    if _has(rec, f"{pl}.x", f"{pl}.y", f"{pl}.z"):
+        plot_path(rec, out / "path3d.png", roles)
+        files.append("path3d.png")
+    allowed = set(METRIC_GROUPS if groups is None else groups)
+    if _POSITION in allowed and _has(rec, *METRIC_GROUPS[_POSITION][1](roles)):
         pe = mt.position_errors(rec, roles)
         plot_series(t, {f"e_{a}": {"": pe[a]} for a in mt.AXES}, out / "position_errors.png",
                     "[m]", "Position errors (Fig. 3)")
         files.append("position_errors.png")
-    if _has(rec, f"{roles.position}.phid", f"{roles.trajectory}.psid"):
+    attitude = list(METRIC_GROUPS)[1]
+    if attitude in allowed and _has(rec, *METRIC_GROUPS[attitude][1](roles)):
         sp = mt.attitude_setpoints(rec, roles)
         plot_series(
             t,
@@ -96,7 +182,9 @@ def simulate_figures(rec, out: Path, roles=mt.DEFAULT_ROLES) -> list[str]:
         plot_series(t, {f"e_{a}": {"": np.degrees(ae[a])} for a in mt.ANGLES},
                     out / "attitude_errors.png", "[deg]", "Attitude errors (Fig. 6)")
         files += ["euler_angles.png", "attitude_errors.png"]
-    if _has(rec, f"{pl}.T_act"):
+    actuation = [f"{pl}.T_act", *(f"{pl}.M{a}_act" for a in mt.AXES),
+                 *(f"{pl}.w{i}" for i in range(1, 5))]
+    if _has(rec, *actuation):
         plot_series(
             t,
             {
@@ -109,22 +197,67 @@ def simulate_figures(rec, out: Path, roles=mt.DEFAULT_ROLES) -> list[str]:
     return files
 
 
-def simulate_report(rec, out: Path, info: dict, roles=mt.DEFAULT_ROLES) -> dict:
-    """metrics.json, figures and report.md for one simulate run."""
-    out = Path(out)
-    m = mt.compute(rec, roles) if _has(rec, f"{roles.plant}.x") and len(rec) > 1 else {}
-    m.update({k: v for k, v in info.items() if v is not None})
-    write_json(m, out / "metrics.json")
-    files = simulate_figures(rec, out, roles) if len(rec) > 1 else []
-    lines = [f"# quadfmu simulate: {Path(str(info.get('assembly', ''))).name}", ""]
+def _metrics(rec, plan: MetricsPlan | None, roles) -> dict:
+    if len(rec) < 2:
+        return {}
+    if plan is None:  # decide from the record (callers that made no plan)
+        return mt.compute(rec, roles) if _has(rec, f"{roles.plant}.x") else {}
+    if _POSITION not in plan.groups:
+        t = np.asarray(rec["time"], dtype=float)
+        return {"t_end": float(t[-1]), "n_rows": int(t.size)}
+    return mt.compute(rec, plan.roles)
+
+
+def _summary_lines(m: dict, info: dict, plan: MetricsPlan | None) -> list[str]:
+    lines = []
     if info.get("failed"):
         lines += [f"**The run failed:** {info['failed']}", ""]
+    if info.get("ended_by"):
+        lines += [f"**{info['ended_by']} ended the simulation** at t = {info['ended_at']!r} s "
+                  f"(fmi2Terminated); the record stops there.", ""]
+    if info.get("warnings"):
+        lines += [f"{info['warnings']} fmi2Warning(s) returned; the run went on:", ""]
+        lines += [f"- {w}" for w in info.get("warning_messages", [])[:20]] + [""]
+    if plan is not None and plan.left_out:
+        lines += ["Metrics left out:", ""]
+        lines += [f"- {group}: {reason}" for group, reason in plan.left_out] + [""]
+    return lines
+
+
+def simulate_report(rec, out: Path, info: dict, roles=mt.DEFAULT_ROLES,
+                    plan: MetricsPlan | None = None) -> dict:
+    """metrics.json, figures and report.md for one simulate run.
+
+    Parameters
+    ----------
+    rec : numpy.ndarray
+        The record.
+    out : Path
+    info : dict
+        Run facts written into metrics.json (None values skipped) and the report.
+    roles : Roles
+        Used when no ``plan`` is given.
+    plan : MetricsPlan, optional
+        What :func:`metrics_plan` decided before the run.
+    """
+    out = Path(out)
+    roles = plan.roles if plan is not None else roles
+    m = _metrics(rec, plan, roles)
+    shown = {k: v for k, v in info.items() if v is not None and k != "warning_messages"}
+    m.update(shown)
+    if plan is not None and plan.left_out:
+        m["metrics_left_out"] = {group: reason for group, reason in plan.left_out}
+    write_json(m, out / "metrics.json")
+    groups = plan.groups if plan is not None else None
+    files = simulate_figures(rec, out, roles, groups) if len(rec) > 1 else []
+    lines = [f"# quadfmu simulate: {Path(str(info.get('assembly', ''))).name}", ""]
+    lines += [f"Run of {float(rec['time'][-1]) if len(rec) else 0.0:g} s, {len(rec)} rows, "
+              f"{len(rec.dtype.names) - 1} recorded signals; wall time "
+              f"{info.get('wall_time_s', 0):.1f} s.", ""]
+    lines += _summary_lines(m, info, plan)
     if "rms_ex" in m:
         p = PAPER_TABLE2["proposed"]
         lines += [
-            f"Run of {m['t_end']:g} s, {m['n_rows']} rows; "
-            f"wall time {info.get('wall_time_s', 0):.1f} s.",
-            "",
             "| RMS error | this run [m] | paper, proposed (Table 2) [m] |",
             "|---|---|---|",
         ]

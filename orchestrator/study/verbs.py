@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import re
 import sys
 import time
 from pathlib import Path
@@ -44,18 +45,37 @@ def apply_swaps(assembly, position=None, attitude=None):
     return swap_roles(assembly, position, attitude, warn=lambda m: print(m, file=sys.stderr))
 
 
+#: what ``--set`` reads as a number: plain decimal notation only (no ``1_6``, no hex)
+_INT = re.compile(r"[+-]?[0-9]+")
+_FLOAT = re.compile(r"[+-]?([0-9]+\.?[0-9]*|\.[0-9]+)([eE][+-]?[0-9]+)?")
+
+
+def set_value(text: str):
+    """A ``--set`` value: an int, a float, ``true``/``false``, or else the text itself.
+
+    Numbers are read strictly (decimal notation, as TOML writes them): ``1_6`` or ``0x10``
+    stay text, so the assembly check refuses them for a numeric variable, naming it.
+    """
+    t = text.strip()
+    if _INT.fullmatch(t):
+        return int(t)
+    if _FLOAT.fullmatch(t):
+        return float(t)
+    if t.lower() in ("true", "false"):
+        return t.lower() == "true"
+    return text
+
+
 def parse_sets(items) -> dict:
-    """``comp.var=value`` pairs into a dict (numbers parsed)."""
+    """``comp.var=value`` pairs into a dict (numbers and true/false parsed, else text)."""
     out = {}
     for it in items or ():
         if "=" not in it:
             raise ValueError(f"--set {it!r}: expected component.variable=value")
         k, v = it.split("=", 1)
-        try:
-            val = int(v)
-        except ValueError:
-            val = float(v)
-        out[k.strip()] = val
+        if not k.strip() or "." not in k:
+            raise ValueError(f"--set {it!r}: expected component.variable=value")
+        out[k.strip()] = set_value(v)
     return out
 
 
