@@ -30,8 +30,9 @@ Format
     every = 1                    # multi-rate: steps every `every` base steps, with step
                                  # every*h (default 1); N must be a multiple of it
 
-    [components.trajectory.parameters]
-    shape = 0                    # Real, Integer or Boolean parameters, by FMI name
+    [components.trajectory.parameters]   # start values: parameters, initial="exact" or
+                                         # "approx" variables, inputs (FMI 2.0)
+    shape = 0                    # any type, by FMI name
     "F1[1,1]" = 0.0              # FMI array names need quotes ...
     xbar_scale = [1.0, 2.0]      # ... or a list: xbar_scale[1], xbar_scale[2]
     G = [[57.3, 0.0], [0.0, 57.3]]   # nested list: G[1,1], G[1,2], G[2,1], G[2,2]
@@ -48,14 +49,17 @@ Format
 
     [record]
     signals = ["plant.*", "position.T"]   # optional; default every output of every
-                                          # component; "comp.*" = all outputs of comp,
-                                          # shell wildcards (fnmatch) in either part
+                                          # component; a part with * or ? is a glob
+                                          # (fnmatch; a literal [ is [[]), else literal
 
 Rules checked (each failure names the component and the variable, and suggests the
 closest name): every FMU file exists and is FMI 2.0 co-simulation; parameters exist, are
-of causality ``parameter`` and fit their type; a connection runs from an output to an
-input, both Real; no input is connected twice; the Gauss-Seidel order names every
-component exactly once; ``t_end - t_start`` is an integer multiple N of ``step`` (to
+settable before initialisation (FMI 2.0: parameters, ``initial="exact"``/``"approx"``,
+inputs) and fit their type; a connection runs from an output to an input of a like type
+(Enumeration and Integer alike); no input is connected twice; no cycle of direct
+feedthrough (``feedthrough = false`` on a component overrides its FMU's dependencies);
+``t_end`` and ``step`` default to the FMUs' DefaultExperiment (refused if they
+disagree); the Gauss-Seidel order names every component exactly once; ``t_end - t_start`` is an integer multiple N of ``step`` (to
 1e-9 relative) and N a multiple of every component's ``every``; every record pattern
 matches at least one output. Unconnected inputs keep their start values. Unknown keys
 are refused (a misspelt ``evry`` would otherwise be ignored).

@@ -6,30 +6,38 @@ Timing
   floats; N = round((t_end - t0)/h) and a t_end that is not t0 + N*h (to 1e-9
   relative) is refused. A component with ``every = n`` steps when k % n == 0, with
   step n*h (N must be a multiple of n); between its steps its outputs hold.
-* Start: instantiate all, fmi2SetupExperiment(t0, t_N), set the parameters, enter and
-  exit initialisation mode, read every output once and transfer it to the inputs once,
-  then step.
+* Start (as libcosim): instantiate all, fmi2SetupExperiment(t0, t_N), set the start
+  values, enter initialisation mode, read every output and propagate it to the inputs in
+  dependency order (re-reading a direct-feedthrough output after the inputs it depends
+  on), exit initialisation mode, read every output again and propagate once more; then
+  step (docs/cosim.md).
 * Gauss-Seidel: the components step in the assembly's ``order``; just before a
   component's doStep its inputs are set from the current values of their sources (so
   a component later in the order sees outputs already updated in this step), and its
-  outputs are read right after its doStep.
+  outputs are read right after its doStep; after the last component has stepped, the
+  outputs are propagated through the direct-feedthrough components in dependency order
+  (set inputs, re-read outputs, no step), so every row is consistent at its time.
 * Jacobi: every component's inputs are set from the values of the last exchange, all
-  step, then all outputs are read. Links out of components whose outputs are values at
+  step, then all outputs are read (libcosim's convention: no re-read, so each
+  feedthrough hop adds one step of delay). Links out of components whose outputs are values at
   t_{k+1} (plant, trajectory) add no delay; each hop out of a component with interval
   outputs (a controller) adds one step.
 * Each step costs, per component, one fmi2SetReal (none without connected inputs), one
   fmi2DoStep and one fmi2GetReal (none when no output is connected or recorded), on
   preallocated ctypes arrays; values move through one float64 buffer holding every
   component's outputs, with preindexed ``take``.
-* Any status other than fmi2OK, and any Python-level failure, raises
-  :class:`SimulationError`; every instance is terminated and freed on every path.
+* fmi2Warning goes on (logged, counted in :attr:`Outcome.warnings`). An fmi2Discard from
+  doStep with fmi2Terminated true and no message at Error level or worse in that step
+  means the FMU ended the simulation: the run stops cleanly with the rows reached
+  (:attr:`Outcome.ended_by`). Any other status, and any Python-level failure, raises
+  :class:`SimulationError`; every instance is released on every path.
 
 Record
 ------
-A structured float64 array, fields ``time`` then ``component.output`` (in the order of
-the assembly's ``[record]`` patterns; by default every Real output of every component in
-file order). Row k (k = 0 ... N-1) is at t_k: every output that is a value at an
-instant (not in the FMU's quadfmu ``Timing`` annotation) holds its value at t_k, read
+A structured array, fields ``time`` then ``component.output`` (in the order of the
+assembly's ``[record]`` patterns; by default every output of every component in file
+order), typed: Real float64, Integer and Enumeration int32, Boolean bool, String
+unicode. Row k (k = 0 ... N-1) is at t_k: every output that is a value at an instant (not in the FMU's quadfmu ``Timing`` annotation) holds its value at t_k, read
 after step k-1 (after initialisation for k = 0); every interval output holds its value
 read after step k, i.e. what describes [t_k, t_{k+1}). Row N is at t_N with the final
 values and NaN in the interval columns. For a component with ``every = n > 1`` the
