@@ -59,7 +59,8 @@ inputs) and fit their type; a connection runs from an output to an input of a li
 (Enumeration and Integer alike); no input is connected twice; no cycle of direct
 feedthrough (``feedthrough = false`` on a component overrides its FMU's dependencies);
 ``t_end`` and ``step`` default to the FMUs' DefaultExperiment (refused if they
-disagree); the Gauss-Seidel order names every component exactly once; ``t_end - t_start`` is an integer multiple N of ``step`` (to
+disagree); the Gauss-Seidel order names every component exactly once; ``t_end -
+t_start`` is an integer multiple N of ``step`` (to
 1e-9 relative) and N a multiple of every component's ``every``; every record pattern
 matches at least one output. Unconnected inputs keep their start values. Unknown keys
 are refused (a misspelt ``evry`` would otherwise be ignored).

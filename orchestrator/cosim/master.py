@@ -37,7 +37,8 @@ Record
 A structured array, fields ``time`` then ``component.output`` (in the order of the
 assembly's ``[record]`` patterns; by default every output of every component in file
 order), typed: Real float64, Integer and Enumeration int32, Boolean bool, String
-unicode. Row k (k = 0 ... N-1) is at t_k: every output that is a value at an instant (not in the FMU's quadfmu ``Timing`` annotation) holds its value at t_k, read
+unicode. Row k (k = 0 ... N-1) is at t_k: every output that is a value at an instant
+(not in the FMU's quadfmu ``Timing`` annotation) holds its value at t_k, read
 after step k-1 (after initialisation for k = 0); every interval output holds its value
 read after step k, i.e. what describes [t_k, t_{k+1}). Row N is at t_N with the final
 values and NaN in the interval columns. For a component with ``every = n > 1`` the
