@@ -398,7 +398,6 @@ class _Step(NamedTuple):
     out_vr: object
     out_arr: object
     index: int
-    typed: _TypedIO | None
 
 
 class _Get(NamedTuple):
@@ -410,7 +409,6 @@ class _Get(NamedTuple):
     out_vr: object
     out_arr: object
     index: int
-    typed: _TypedIO | None
 
 
 class _TypedIO:
@@ -429,19 +427,54 @@ class _TypedIO:
         self._out = inst.typed_ports(outs) if outs else None
         self._out_dst = [layout.typed_index[(name, o)] for o in outs]
 
+    @property
+    def has_inputs(self) -> bool:
+        """Whether the component has connected typed inputs."""
+        return self._in is not None
+
+    @property
+    def has_outputs(self) -> bool:
+        """Whether the component has typed outputs that are read."""
+        return self._out is not None
+
     @classmethod
     def make(cls, inst, layout, checked) -> _TypedIO | None:
         """None for a component that exchanges and records Real values only."""
         io = cls(inst, layout, checked)
         return io if io._in is not None or io._out is not None else None
 
-    def set(self, time: float) -> None:
+    def wrap_set(self, set_real, n_real: int):
+        """``fmi2SetReal`` followed by the typed sets, with fmi2SetReal's signature (for
+        the step loop: a component with typed inputs costs no test there)."""
+
+        def set_all(component, vr, _n, array):
+            status = set_real(component, vr, n_real, array) if n_real else 0
+            if status > _WARNING:
+                return status
+            self.set(None)
+            return status
+
+        return set_all
+
+    def wrap_get(self, get_real, n_real: int):
+        """``fmi2GetReal`` followed by the typed gets (see :meth:`wrap_set`)."""
+
+        def get_all(component, vr, _n, array):
+            status = get_real(component, vr, n_real, array) if n_real else 0
+            if status > _WARNING:
+                return status
+            self.get(None)
+            return status
+
+        return get_all
+
+    def set(self, time: float | None) -> None:
         """Set the typed inputs from the current values of their sources."""
         if self._in is not None:
             values = self._values
             self._in.set([values[j] for j in self._in_src], time)
 
-    def get(self, time: float) -> None:
+    def get(self, time: float | None) -> None:
         """Read the typed outputs into the shared list."""
         if self._out is not None:
             values = self._values
@@ -604,19 +637,24 @@ def _plans(checked: CheckedAssembly, layout: _Layout, instances: Mapping[str, FM
     steps = []
     for i, name in enumerate(checked.order):
         inst = instances[name]
+        n_in, set_real, n_out, get_real = inst.n_in, inst.set_real, inst.n_out, inst.get_real
+        typed = _TypedIO.make(inst, layout, checked)
+        if typed is not None and typed.has_inputs:
+            n_in, set_real = 1, typed.wrap_set(set_real, inst.n_in)
+        if typed is not None and typed.has_outputs:
+            n_out, get_real = 1, typed.wrap_get(get_real, inst.n_out)
         steps.append(_Step(
-            inst.component, inst.n_in, inst.in_vr, inst.in_array, layout.in_index[name],
-            inst.in_values, inst.set_real, inst.do_step_raw, every[name] * checked.step,
-            inst.get_real, inst.n_out, inst.out_vr, inst.out_array, i,
-            _TypedIO.make(inst, layout, checked),
+            inst.component, n_in, inst.in_vr, inst.in_array, layout.in_index[name],
+            inst.in_values, set_real, inst.do_step_raw, every[name] * checked.step,
+            get_real, n_out, inst.out_vr, inst.out_array, i,
         ))
     plans = tuple(
         tuple(e for e in steps if phase % every[checked.order[e.index]] == 0)
         for phase in range(period)
     )
     gets = tuple(
-        tuple(_Get(e.comp, e.get_real, e.n_out, e.out_vr, e.out_arr, e.index, e.typed)
-              for e in plan if e.n_out or e.typed is not None)
+        tuple(_Get(e.comp, e.get_real, e.n_out, e.out_vr, e.out_arr, e.index)
+              for e in plan if e.n_out)
         for plan in plans
     )
     return period, plans, gets
@@ -641,6 +679,10 @@ def _step_all(checked, layout, instances, where, progress) -> tuple[str, float] 
                  where)
             if bar is not None:
                 bar.update(k1 - k0)
+    except FMUError as exc:  # from a typed set or get in the loop: give it its time
+        if exc.time is None:
+            exc.time = checked.t_start + where.k * checked.step
+        raise
     except _Failure as failure:
         # inside the `with`: the instance learns of Error/Fatal before it is freed
         inst = instances[order[failure.index]]
@@ -696,14 +738,12 @@ def _gauss_seidel_loop(k0, k1, checked, layout, plans, gets, period, on_status, 
             on_status.mark = log_seq[0]
             t = t0 + k * h
             for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real, do_step, step,
-                 get_real, n_out, out_vr, out_arr, i, typed) in plans[k % period]:
+                 get_real, n_out, out_vr, out_arr, i) in plans[k % period]:
                 if n_in:
                     vtake(in_idx, None, in_view, "clip")
                     status = set_real(comp, in_vr, n_in, in_arr)
                     if status:
                         on_status(i, "fmi2SetReal", status, t)
-                if typed is not None:
-                    typed.set(t)
                 status = do_step(comp, t, step, 1)
                 if status:
                     on_status(i, "fmi2DoStep", status, t)
@@ -711,8 +751,6 @@ def _gauss_seidel_loop(k0, k1, checked, layout, plans, gets, period, on_status, 
                     status = get_real(comp, out_vr, n_out, out_arr)
                     if status:
                         on_status(i, "fmi2GetReal", status, t)
-                if typed is not None:
-                    typed.get(t)
             if propagate is not None:
                 propagate(t + h, layout)
     finally:
@@ -737,24 +775,19 @@ def _jacobi_loop(k0, k1, checked, layout, plans, gets, period, on_status, propag
             t = t0 + k * h
             phase = k % period
             for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real, do_step, step,
-                 _g, _no, _ovr, _oarr, i, typed) in plans[phase]:
+                 _g, _no, _ovr, _oarr, i) in plans[phase]:
                 if n_in:
                     vtake(in_idx, None, in_view, "clip")
                     status = set_real(comp, in_vr, n_in, in_arr)
                     if status:
                         on_status(i, "fmi2SetReal", status, t)
-                if typed is not None:
-                    typed.set(t)
                 status = do_step(comp, t, step, 1)
                 if status:
                     on_status(i, "fmi2DoStep", status, t)
-            for comp, get_real, n_out, out_vr, out_arr, i, typed in gets[phase]:
-                if n_out:
-                    status = get_real(comp, out_vr, n_out, out_arr)
-                    if status:
-                        on_status(i, "fmi2GetReal", status, t)
-                if typed is not None:
-                    typed.get(t)
+            for comp, get_real, n_out, out_vr, out_arr, i in gets[phase]:
+                status = get_real(comp, out_vr, n_out, out_arr)
+                if status:
+                    on_status(i, "fmi2GetReal", status, t)
     finally:
         where.k, where.rows = k, k + 1
 
