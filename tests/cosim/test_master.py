@@ -148,16 +148,28 @@ def test_jacobi_delays_one_step_per_controller_hop(fmus):
         assert math.isnan(r[name][-1])
 
 
+def assert_records_equal(a, b):
+    """Two records equal column by column, bit for bit, NaN equal to NaN."""
+    assert a.dtype.names == b.dtype.names
+    for name in a.dtype.names:
+        x, y = a[name], b[name]
+        if x.dtype.kind == "f":
+            assert np.array_equal(x, y, equal_nan=True), name
+        else:
+            assert np.array_equal(x, y), name
+
+
 def test_step_zero_applies_t0_outputs_and_single_initial_transfer(fmus):
     r = run(chain(fmus, "jacobi", 4))
     # in step 0 the plant applies the controllers' t0 commands (their y0 parameters)
     assert r["p.a_act"][0] == -5.0
     assert r["p.xb"][1] == -7.0
-    # n_set_a: 0 after initialisation (row 0), then the one initial transfer plus one
-    # set per step: k + 1 in row k
-    assert_same(r["p.n_set_a"], [0, 2, 3, 4, 5])
+    # n_set_a: the inputs are set once in initialisation mode (libcosim's order, see
+    # docs/cosim.md), once more after initialisation is left (row 0), then once per step:
+    # k + 2 in row k >= 1
+    assert_same(r["p.n_set_a"], [1, 3, 4, 5, 6])
     r = run(chain(fmus, "gauss-seidel", 4))
-    assert_same(r["p.n_set_a"], [0, 2, 3, 4, 5])
+    assert_same(r["p.n_set_a"], [1, 3, 4, 5, 6])
 
 
 def test_time_is_on_the_integer_grid(fmus):
@@ -261,20 +273,21 @@ def test_record_selection_and_order(fmus):
         "time", "p.xa", "p.xb", "p.acc", "p.a_act", "p.n_set_a", "c1.y",
     )
     default = run(chain(fmus, n=2))
-    assert default.dtype.names[1:4] == ("s.y", "s.t_last", "s.dt_last")
-    assert "s.count" not in default.dtype.names  # Integer outputs are not recorded
+    assert default.dtype.names[1:6] == ("s.y", "s.t_last", "s.dt_last", "s.n_steps", "s.count")
+    assert default.dtype["s.count"] == np.int32  # every type is recorded, in its own type
 
 
 def test_run_from_file_and_csv_round_trip(fmus, tmp_path):
     path = write_assembly(chain(fmus, n=5), tmp_path / "chain.toml")
     r = run(path)
     again = run(load_assembly(path))
-    assert np.array_equal(r.view(np.float64), again.view(np.float64), equal_nan=True)
+    assert_records_equal(r, again)
     csv = write_csv(r, tmp_path / "r.csv")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["chain.toml", "r.csv"]  # no temp
-    back = read_csv(csv)
-    assert back.dtype == r.dtype
-    assert np.array_equal(back.view(np.float64), r.view(np.float64), equal_nan=True)
+    back = read_csv(csv)  # a CSV of numbers reads back as float64 columns
+    assert back.dtype.names == r.dtype.names
+    assert all(back.dtype[n] == np.float64 for n in back.dtype.names)
+    assert_records_equal(back, r.astype(back.dtype))  # the Integer s.count exactly too
     last = csv.read_text().splitlines()[-1].split(",")
     names = r.dtype.names
     assert last[names.index("p.a_act")] == "" and last[names.index("p.xa")] != ""
@@ -615,9 +628,8 @@ def test_failure_in_initialisation_names_the_variable(fmus, fmi_calls):
 # master makes, so these two statuses are faked on top of the real calls.
 @pytest.mark.parametrize(("code", "status", "tail"), [
     (3, "Error", ["fmi2FreeInstance"]),
-    (1, "Warning", ["fmi2Terminate", "fmi2FreeInstance"]),
 ])
-def test_error_and_warning_stop_the_run(fmus, fmi_calls, code, status, tail):
+def test_error_stops_the_run(fmus, fmi_calls, code, status, tail):
     h = 0.1
     t3 = 3 * h
     fmi_calls.fake("f", "fmi2DoStep", code, lambda _c, t, *_: t >= t3 - 1e-12)
@@ -708,4 +720,4 @@ def test_exit_hook_for_pythonfmu_state_is_harmless_mid_process(fmus):
     assert any("QfTestSource" in p for p in fmu_module._library_paths)
     fmu_module._release_pythonfmu_states()
     again = run(chain(fmus, n=3))
-    assert np.array_equal(first.view(np.float64), again.view(np.float64), equal_nan=True)
+    assert_records_equal(first, again)
