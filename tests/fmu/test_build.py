@@ -115,16 +115,20 @@ def test_fmu_refuses_to_start_beside_another_build(built_fmus, tmp_path):
     assert "refusing to start" in out, out
 
 
-INFO_SECTION = re.compile(r"(Inputs|Outputs|Parameters) \((\d+)\):")
+INFO_SECTION = re.compile(r"(Inputs|Outputs|Parameters|Other start values \(initial exact/approx\))"
+                          r" \((\d+)\):")
+FEEDTHROUGH = re.compile(r"\s*\[(no feedthrough|feedthrough from [^\]]+)\]$")
 
 
 def parse_info(text: str) -> dict[str, dict[str, tuple]]:
     """Read ``quadfmu info`` text back: {section: {name: (type, unit, default, description)}}.
 
-    A row is ``name type unit default description`` (outputs have no default: None);
-    each section's heading count must equal its number of rows.
+    A row is ``name type unit default description`` (outputs have no default: None, and
+    end with their direct feedthrough in brackets, kept apart under "Feedthrough"); each
+    section's heading count must equal its number of rows.
     """
     sections: dict[str, dict[str, tuple]] = {}
+    feedthrough: dict[str, str] = {}
     counts = {}
     section = None
     for line in text.splitlines():
@@ -138,11 +142,17 @@ def parse_info(text: str) -> dict[str, dict[str, tuple]]:
             name, kind, unit = fields[:3]
             if section == "Outputs":
                 default, desc = None, fields[3:]
+                joined = " ".join(desc)
+                ft = FEEDTHROUGH.search(joined)
+                assert ft, f"output {name}: no feedthrough annotation in {line!r}"
+                feedthrough[name] = ft[1]
+                desc = joined[: ft.start()].split()
             else:
                 default, desc = fields[3], fields[4:]
             assert name not in sections[section], f"{name} listed twice"
             sections[section][name] = (kind, unit, default, " ".join(desc))
     assert {k: len(v) for k, v in sections.items()} == counts
+    sections["Feedthrough"] = feedthrough
     return sections
 
 
@@ -162,6 +172,9 @@ def assert_info_matches_model_description(text: str, path: Path) -> dict:
         }
         assert list(info[section]) == list(expected), section
         assert info[section] == expected, section
+    # our FMUs declare no direct feedthrough (dependencies=""), and info says so
+    assert set(info["Feedthrough"].values()) == {"no feedthrough"}
+    assert list(info["Feedthrough"]) == list(info["Outputs"])
     return info
 
 
