@@ -5,7 +5,7 @@ tuning-flight scores of its placeholders and of its best admissible gains (secti
 ``tuning``). Here the committed gains (and the placeholders) are flown again on the
 README's tuning flight (the upward spiral of ``TUNING_FLIGHT``, 15 s and 30 s, MFISMC
 attitude loop) and on the 1 m hover-step check, with the code of
-``orchestrator/study/tune_baselines.py``, on a fresh build; the recorded J values
+``orchestrator/study/tune_baselines/``, on a fresh build; the recorded J values
 and the README's BS 0.0642 → 0.0602 m, SMC 0.0614 → 0.0463 m must come out.
 
 The PID's committed gains are its placeholders ("PID keeps its placeholders"), and they
