@@ -1,4 +1,4 @@
-"""The fixed-step co-simulation master (SPEC §7).
+"""The fixed-step co-simulation master (docs/timing.md).
 
 Timing
 ------
