@@ -5,7 +5,8 @@ Two layers:
 * :func:`fmu_info` reads an FMU's ``modelDescription.xml`` (with fmpy, from the zip, no
   extraction) and the quadfmu vendor annotation (with :mod:`xml.etree`), cached per
   process by (path, size, mtime). The annotation names the outputs that describe the
-  interval [t_k, t_{k+1}) rather than the instant t_{k+1} (docs/timing.md, Interval and instant outputs)::
+  interval [t_k, t_{k+1}) rather than the instant t_{k+1} (docs/timing.md, Interval and instant
+  outputs)::
 
       <VendorAnnotations>
         <Tool name="quadfmu"><Timing interval="w1 w2 w3 w4 T_act saturated"/></Tool>
@@ -19,7 +20,8 @@ Two layers:
   exposes numpy views on those arrays and the raw dll functions (``fmi2SetReal``,
   ``fmi2GetReal``, ``fmi2DoStep``: fmpy sets their argtypes; fmpy's own wrappers build
   ctypes arrays on every call), and releases the instance on every exit path, errors
-  included (docs/tools.md, Instance release): terminate and free; after fmi2Error free only; after fmi2Fatal no
+  included (docs/tools.md, Instance release): terminate and free; after fmi2Error free only; after
+  fmi2Fatal no
   call at all (FMI 2.0; with pythonfmu 0.7.0 a free after Fatal releases Python objects a
   second time). The library handle is always released.
 

@@ -7,7 +7,8 @@ sees half a file and an interrupted write leaves the old file intact.
 CSV
     A header line with the field names (``time,plant.x,...``), then one line per row,
     comma-separated, each value written with ``%.17g`` (reads back bit for bit). **NaN
-    is written as an empty field** (the interval columns of the last row, docs/timing.md, The record:
+    is written as an empty field** (the interval columns of the last row, docs/timing.md, The
+    record:
     "empty (NaN)"); ``inf`` and ``-inf`` are written as such. :func:`read_csv` reads
     empty fields, ``nan`` and ``NaN`` as NaN.
 NPZ

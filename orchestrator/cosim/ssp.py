@@ -14,7 +14,8 @@ keyed by the archive's content hash), and :func:`load_ssp` is what
 :func:`orchestrator.cosim.load.load_assembly` calls for a path ending in ``.ssp``. The
 supported subset is documented in ``docs/ssp.md``; anything outside it is refused with an
 :class:`~orchestrator.cosim.assembly.AssemblyError` that names the element. Without our
-annotation an archive runs Jacobi (docs/timing.md, Jacobi ordering) with h = 1 ms unless the libcosim (OSP)
+annotation an archive runs Jacobi (docs/timing.md, Jacobi ordering) with h = 1 ms unless the
+libcosim (OSP)
 ``FixedStepAlgorithm`` annotation gives a step; a missing ``stopTime`` means
 ``startTime + 1 s`` (as in ``fmpy.ssp``).
 
@@ -77,7 +78,8 @@ ANNOTATION_TYPE = "org.quadfmu"
 OSP_ANNOTATION_TYPE = "com.opensimulationplatform"
 #: The default SSD of an archive.
 SSD_NAME = "SystemStructure.ssd"
-#: Base step used when an archive names none (the default h of docs/timing.md, Communication points), s.
+#: Base step used when an archive names none (the default h of docs/timing.md, Communication
+#: points), s.
 DEFAULT_STEP = 1e-3
 #: Stop time used when DefaultExperiment has none: startTime + this, s (as fmpy.ssp).
 DEFAULT_DURATION = 1.0

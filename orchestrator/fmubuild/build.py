@@ -8,7 +8,8 @@ Each FMU is built by pythonfmu from its thin script, then re-packed:
 - modelDescription.xml gets a GUID derived from the digest, the FMU's name
   and the build options (no generation time), a unit on every Real
   variable with ``UnitDefinitions``, a ``DefaultExperiment``, a vendor
-  annotation listing the interval outputs (docs/timing.md, Interval and instant outputs), and a ModelStructure
+  annotation listing the interval outputs (docs/timing.md, Interval and instant outputs), and a
+  ModelStructure
   that declares every output with ``dependencies=""`` both under
   ``Outputs`` and ``InitialUnknowns`` (no output feeds through);
 - the zip has sorted entries, fixed times and permissions.
