@@ -10,6 +10,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from orchestrator.study.common import Flight, log
+from orchestrator.study.executor import Executor
 from orchestrator.study.identify.options import IdentifyOptions
 from orchestrator.study.identify.regression import (
     IdentificationError,
@@ -145,6 +146,95 @@ def _fmt_diag(G) -> str:
     return " ".join(f"{x:.4f}" for x in np.diag(G))
 
 
+def _fly_job(flight: Flight):
+    """One experiment's flight on a worker: its record, or the failure's message (a
+    SimulationError does not survive pickling)."""
+    from orchestrator.cosim import master
+    from orchestrator.study import common
+
+    try:
+        return common.fly(flight)
+    except master.SimulationError as e:
+        return str(e)
+
+
+def _flier(ex: Executor) -> Callable[[Flight], np.ndarray]:
+    """``Flight -> record`` on ``ex``; a failed flight raises SimulationError here."""
+    from orchestrator.cosim import master
+
+    def fly(flight: Flight) -> np.ndarray:
+        rec = ex.map(_fly_job, [flight])[0]
+        if isinstance(rec, str):
+            raise master.SimulationError(rec, result=None)
+        return rec
+
+    return fly
+
+
+def _experiment(options: IdentifyOptions, index: int, done: list,
+                fly: Callable[[Flight], np.ndarray]) -> Iteration:
+    """Fly experiment ``index`` with the estimate of the one before, and regress.
+
+    Raises
+    ------
+    IdentificationError
+        When the previous G would be refused, the flight fails or the regression does.
+    """
+    from orchestrator.cosim import master
+
+    prev = done[-1] if done else None
+    if prev is not None:
+        try:
+            check_G(prev.G, index)
+        except IdentificationError as e:
+            raise IdentificationError(str(e), index, done) from None
+    t0 = time.perf_counter()
+    flight = experiment_flight(options, index, *((prev.F1, prev.G) if prev else ()))
+    try:
+        rec = fly(flight)
+    except master.SimulationError as e:
+        raise IdentificationError(
+            f"iteration {index} ({flight.attitude}"
+            f"{'' if prev is None else f' with F1, G of iteration {index - 1}'}): "
+            f"the flight failed: {e}", index, done) from e
+    try:
+        samples = regressors(rec, options.roles)
+        F1, G = least_squares(samples.Z, samples.xdot)
+    except (KeyError, ValueError) as e:
+        raise IdentificationError(
+            f"iteration {index}: the regression failed: {e}", index, done) from e
+    return Iteration(
+        index=index, controller=flight.attitude, F1=F1, G=G,
+        change=None if prev is None else relative_change((prev.F1, prev.G), (F1, G)),
+        n_samples=samples.n, n_saturated=samples.n_saturated,
+        n_nonfinite=samples.n_nonfinite, n_candidates=samples.n_candidates,
+        cond_G=float(np.linalg.cond(G)), wall_time_s=time.perf_counter() - t0,
+    )
+
+
+def _loop(options: IdentifyOptions, say: Callable[[str], None],
+          fly: Callable[[Flight], np.ndarray]) -> IdentifyResult:
+    """Experiments 0, 1, ... until the change is at most ε or ``max_iter`` is reached."""
+    started = time.strftime("%Y-%m-%dT%H:%M:%S")
+    t_start = time.perf_counter()
+    done: list[Iteration] = []
+    converged = False
+    for index in range(options.max_iter + 1):
+        it = _experiment(options, index, done, fly)
+        done.append(it)
+        say(
+            f"identify: iteration {index} ({it.controller}): change "
+            f"{'-' if it.change is None else f'{it.change:.3e}'}, G diag {_fmt_diag(it.G)}, "
+            f"{it.n_samples} samples ({it.n_saturated} saturated dropped), "
+            f"{it.wall_time_s:.1f} s"
+        )
+        if it.change is not None and it.change <= options.eps:
+            converged = True
+            break
+    return IdentifyResult(options=options, iterations=tuple(done), converged=converged,
+                          wall_time_s=time.perf_counter() - t_start, started=started)
+
+
 def identify(
     options: IdentifyOptions | None = None,
     progress: Callable[[str], None] | None = log,
@@ -159,8 +249,9 @@ def identify(
     progress : callable, optional
         Receives one line per experiment (default: stderr); None for silence.
     fly : callable, optional
-        ``Flight -> record``; default :func:`orchestrator.study.common.fly`
-        (one master run in this process). Tests may substitute a model.
+        ``Flight -> record``; default: :func:`orchestrator.study.common.fly` on an
+        :class:`~orchestrator.study.executor.Executor` of ``options.workers`` processes
+        (1: in this process) or on ``options.scheduler``. Tests may substitute a model.
 
     Returns
     -------
@@ -172,54 +263,9 @@ def identify(
         When a flight fails, a regression is impossible, or a G would be refused
         (condition number > 1e6); ``.iterations`` holds the experiments completed.
     """
-    from orchestrator.cosim import master
-    from orchestrator.study import common
-
     options = IdentifyOptions() if options is None else options
-    fly = common.fly if fly is None else fly
     say = progress or (lambda _msg: None)
-    started = time.strftime("%Y-%m-%dT%H:%M:%S")
-    t_start = time.perf_counter()
-    done: list[Iteration] = []
-    converged = False
-    for index in range(options.max_iter + 1):
-        prev = done[-1] if done else None
-        if prev is not None:
-            try:
-                check_G(prev.G, index)
-            except IdentificationError as e:
-                raise IdentificationError(str(e), index, done) from None
-        t0 = time.perf_counter()
-        flight = experiment_flight(options, index, *((prev.F1, prev.G) if prev else ()))
-        try:
-            rec = fly(flight)
-        except master.SimulationError as e:
-            raise IdentificationError(
-                f"iteration {index} ({flight.attitude}"
-                f"{'' if prev is None else f' with F1, G of iteration {index - 1}'}): "
-                f"the flight failed: {e}", index, done) from e
-        try:
-            samples = regressors(rec, options.roles)
-            F1, G = least_squares(samples.Z, samples.xdot)
-        except (KeyError, ValueError) as e:
-            raise IdentificationError(
-                f"iteration {index}: the regression failed: {e}", index, done) from e
-        change = None if prev is None else relative_change((prev.F1, prev.G), (F1, G))
-        it = Iteration(
-            index=index, controller=flight.attitude, F1=F1, G=G, change=change,
-            n_samples=samples.n, n_saturated=samples.n_saturated,
-            n_nonfinite=samples.n_nonfinite, n_candidates=samples.n_candidates,
-            cond_G=float(np.linalg.cond(G)), wall_time_s=time.perf_counter() - t0,
-        )
-        done.append(it)
-        say(
-            f"identify: iteration {index} ({flight.attitude}): change "
-            f"{'-' if change is None else f'{change:.3e}'}, G diag {_fmt_diag(G)}, "
-            f"{it.n_samples} samples ({it.n_saturated} saturated dropped), "
-            f"{it.wall_time_s:.1f} s"
-        )
-        if change is not None and change <= options.eps:
-            converged = True
-            break
-    return IdentifyResult(options=options, iterations=tuple(done), converged=converged,
-                          wall_time_s=time.perf_counter() - t_start, started=started)
+    if fly is not None:
+        return _loop(options, say, fly)
+    with Executor(workers=options.workers, scheduler=options.scheduler) as ex:
+        return _loop(options, say, _flier(ex))

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, REPO
+from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.metrics import DEFAULT_ROLES, Roles
 from orchestrator.study.verbs import option
 
@@ -56,6 +57,13 @@ class IdentifyOptions:
         Folder of the FMUs (None: the assembly's, i.e. ``fmus/``).
     roles : Roles
         Component names in the assembly.
+    workers : int
+        Processes of the :class:`~orchestrator.study.executor.Executor` that flies the
+        experiments (1: in this process). The experiments depend on each other and run
+        one after another: more than one only moves them off this process.
+    scheduler : str or None
+        Address of a running Dask scheduler to fly the experiments on instead.
+        Neither changes a result.
 
     Raises
     ------
@@ -78,6 +86,11 @@ class IdentifyOptions:
     fmu_dir: str | None = option(
         None, f"where to find the FMUs (default: the assembly's, {FMU_DIR.name}/)")
     roles: Roles = DEFAULT_ROLES
+    workers: int = option(1, "processes that fly the experiments (default {default}: this "
+                             "process; they run one after another)", metavar="N")
+    scheduler: str | None = option(
+        None, "fly the experiments on a running Dask scheduler (tcp://HOST:PORT, tls://...)",
+        metavar="ADDRESS")
 
     def __post_init__(self):
         def bad(name, rule):
@@ -114,6 +127,7 @@ class IdentifyOptions:
         object.__setattr__(self, "params", pairs)
         if not isinstance(self.roles, Roles):
             raise bad("roles", "it must be an orchestrator.study.metrics.Roles")
+        ExecutorOptions(workers=self.workers, scheduler=self.scheduler)  # checks both
 
     def inertia(self) -> tuple[float, float, float]:
         """Jx, Jy, Jz of the scenario: :data:`PAPER_J` unless overridden in ``params``."""

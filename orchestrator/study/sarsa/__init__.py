@@ -30,7 +30,9 @@ eq. (33) with SARSA, one learner per channel (φ/p, θ/q, ψ/r). Here:
   and every channel stays in its state (s' = s).
 - *Agents*: an agent is the three channel learners with their own seed (agent i has
   seed ``seed + i``; its channel c draws from ``default_rng([seed + i, c])``). Several
-  agents run at once in separate processes; one agent's updates are never reordered.
+  agents run at once on the :class:`~orchestrator.study.executor.Executor` (separate
+  processes, or the workers of a Dask scheduler); one agent's updates are never
+  reordered.
 - *Final choice* (:func:`final_choice`): among every parameter set flown as a whole
   episode (by any agent) whose S̄ is ≤ S in every channel, the one with the lowest
   total Σ_c S̄_c; the original qualifies, so no channel ever gets worse. It and the

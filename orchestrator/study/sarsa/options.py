@@ -13,6 +13,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from orchestrator.study.common import PAPER_ASSEMBLY, REPO
+from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.identify.options import PAPER_NOISE_STD
 from orchestrator.study.verbs import option
 
@@ -207,7 +208,10 @@ class TuneCommand:
     thresholds_file : str or None
         JSON file ``{error: [thresholds]}`` overriding :data:`PAPER_THRESHOLDS`.
     workers : int or None
-        Processes (None: one per agent, at most the CPU count).
+        Processes of the :class:`~orchestrator.study.executor.Executor` (None: one per
+        agent, at most the CPU count; 1: in this process).
+    scheduler : str or None
+        Address of a running Dask scheduler to run the agents and re-flights on instead.
     out : str or None
         Run folder (None: a new folder under ``results/``).
     resume, refly_only, update_defaults : bool
@@ -218,7 +222,12 @@ class TuneCommand:
         None, "JSON file {error: [thresholds]} overriding the paper's (deg, deg/s)",
         flag="--thresholds", metavar="THRESHOLDS")
     workers: int | None = option(
-        None, "processes (default: one per agent, at most the CPU count)", type=int)
+        None, "processes (default: one per agent, at most the CPU count; 1: in this "
+              "process)", type=int, metavar="N")
+    scheduler: str | None = option(
+        None, "run the agents and re-flights on a running Dask scheduler (tcp://HOST:PORT, "
+              "tls://...); its workers must see --out and the FMUs at the same paths",
+        metavar="ADDRESS")
     out: str | None = option(None, "run folder (default: new folder in results/)")
     resume: bool = option(False, "continue the run in --out")
     refly_only: bool = option(
@@ -227,3 +236,6 @@ class TuneCommand:
     update_defaults: bool = option(
         False, f"also write {TUNED_PATH.relative_to(REPO).as_posix()} (the copy "
                "`quadfmu reproduce` re-flies)")
+
+    def __post_init__(self):
+        ExecutorOptions(workers=self.workers, scheduler=self.scheduler)  # checks both

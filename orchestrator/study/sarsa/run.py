@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write_json
-from orchestrator.study.common import REPO, log, parallel_map
+from orchestrator.study.common import REPO, default_workers, log
+from orchestrator.study.executor import Executor
 from orchestrator.study.sarsa.flight import (
     AgentJob,
     FlightEnv,
@@ -44,8 +45,9 @@ from orchestrator.study.sarsa.state import (
 
 
 def evaluate(out: Path, env, baseline: Baseline, chosen: Mapping, chosen_from: str,
-             options: SarsaOptions, settings: Mapping, logs: Sequence, workers: int) -> dict:
-    """Re-fly the original and the chosen set with noise on; the summary and figures.
+             options: SarsaOptions, settings: Mapping, logs: Sequence, ex: Executor) -> dict:
+    """Re-fly the original and the chosen set with noise on (on ``ex``, in input order);
+    the summary and figures.
 
     Shared by a tuning run and by ``--refly-only`` (``logs`` empty: no learning).
     """
@@ -54,7 +56,7 @@ def evaluate(out: Path, env, baseline: Baseline, chosen: Mapping, chosen_from: s
     seeds = refly_seeds(options.seed, settings["refly"])
     items = [(env, g, s) for g in (baseline.gains, tuned) for s in seeds]
     log(f"tune: re-flying the original and the tuned set with noise on, seeds {seeds}")
-    runs = parallel_map(_refly_job, items, workers=workers) if items else []
+    runs = ex.map(_refly_job, items) if items else []
     n = len(seeds)
     nb, na = runs[:n], runs[n:]
     paired = {}
@@ -88,27 +90,30 @@ def evaluate(out: Path, env, baseline: Baseline, chosen: Mapping, chosen_from: s
 
 
 def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mapping,
-               workers: int | None = None) -> dict:
+               workers: int | None = None, scheduler: str | None = None) -> dict:
     """No learning: fly the original and a given tuned set (the committed copy by default)
-    noise off, then re-fly both with noise on; same report as a tuning run."""
-    from orchestrator.study.common import default_workers
+    noise off, then re-fly both with noise on; same report as a tuning run.
 
+    The flights run on an :class:`~orchestrator.study.executor.Executor` of ``workers``
+    processes (default: one per core, at most 8; 1: in this process) or on the Dask
+    ``scheduler`` given.
+    """
     t_start = time.perf_counter()
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     env = make_env(settings)
     gains = original_gains(env.flight, env.attitude)
     seed = episode_seed(options.seed, 0)
-    runs = parallel_map(_learning_flight_job, [(env, gains, seed), (env, dict(tuned), seed)],
-                        workers=workers or default_workers())
-    for name, r in zip(("original", "tuned"), runs, strict=True):
-        if isinstance(r, str):
-            raise RuntimeError(f"the {name} parameters do not fly: {r}")
-    baseline = Baseline(gains=gains, mae=runs[0])
-    chosen = {"gains": dict(tuned), "mae": runs[1], "S": channel_sums(runs[1])}
-    summary = evaluate(out, env, baseline, chosen, "the committed tuned gains "
-                       f"({TUNED_PATH.relative_to(REPO)}), re-flown", replace(options, episodes=0),
-                       settings, [], workers or default_workers())
+    with Executor(workers=workers or default_workers(), scheduler=scheduler) as ex:
+        runs = ex.map(_learning_flight_job, [(env, gains, seed), (env, dict(tuned), seed)])
+        for name, r in zip(("original", "tuned"), runs, strict=True):
+            if isinstance(r, str):
+                raise RuntimeError(f"the {name} parameters do not fly: {r}")
+        baseline = Baseline(gains=gains, mae=runs[0])
+        chosen = {"gains": dict(tuned), "mae": runs[1], "S": channel_sums(runs[1])}
+        summary = evaluate(out, env, baseline, chosen, "the committed tuned gains "
+                           f"({TUNED_PATH.relative_to(REPO)}), re-flown",
+                           replace(options, episodes=0), settings, [], ex)
     summary["wall_time_s"] = time.perf_counter() - t_start
     atomic_write_json(out / "summary.json", summary, **JSON_LAYOUT)
     atomic_write_json(out / "tuned.json", dict(tuned), **JSON_LAYOUT)
@@ -171,7 +176,8 @@ def _choose(out: Path, baseline: Baseline, logs: Sequence) -> tuple[dict, str]:
 
 
 def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | None = None,
-         resume: bool = False, update_defaults: bool = False) -> dict:
+         resume: bool = False, update_defaults: bool = False,
+         scheduler: str | None = None) -> dict:
     """The whole tuning run (also used by the tests); returns the summary dict.
 
     Parameters
@@ -183,14 +189,17 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
         Assembly, FMU folder, T1, base overrides, noise and re-flight settings
         (:meth:`TuneSettings.to_json <orchestrator.study.sarsa.options.TuneSettings.to_json>`).
     workers : int, optional
-        Processes (default: one per agent, at most the CPU count).
+        Processes of the :class:`~orchestrator.study.executor.Executor` that runs the
+        agents and the re-flights (default: one per agent, at most the CPU count; 1: in
+        this process).
     resume : bool
         Continue the run stored in ``out`` (its config must match).
     update_defaults : bool
         Also write the committed :data:`TUNED_PATH`.
+    scheduler : str, optional
+        Address of a running Dask scheduler to run them on instead (its workers must
+        see ``out`` and the FMUs at the same paths).
     """
-    from orchestrator.study.common import default_workers
-
     t_start = time.perf_counter()
     out = Path(out)
     _open_run(out, options, settings, resume)
@@ -199,11 +208,12 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
 
     workers = min(options.agents, default_workers()) if workers is None else workers
     jobs = [AgentJob(str(out), options, baseline, i, env) for i in range(options.agents)]
-    parallel_map(_agent_job, jobs, workers=workers)
-    logs = [load_agent(out, i).log for i in range(options.agents)]
-    chosen, chosen_from = _choose(out, baseline, logs)
-
-    summary = evaluate(out, env, baseline, chosen, chosen_from, options, settings, logs, workers)
+    with Executor(workers=workers, scheduler=scheduler) as ex:
+        ex.map(_agent_job, jobs)
+        logs = [load_agent(out, i).log for i in range(options.agents)]
+        chosen, chosen_from = _choose(out, baseline, logs)
+        summary = evaluate(out, env, baseline, chosen, chosen_from, options, settings, logs,
+                           ex)
     summary["resumed"] = bool(resume)
     if update_defaults:
         atomic_write_json(TUNED_PATH, {k: float(chosen["gains"][k]) for k in gain_names()},

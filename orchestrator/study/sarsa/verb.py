@@ -85,8 +85,8 @@ def _report(s: dict, cmd: TuneCommand, out: Path) -> None:
 
 def cmd_tune(args) -> int:
     """Run ``quadfmu tune``; returns the exit code (2 for a usage error)."""
-    cmd = options_from_args(TuneCommand, args)
     try:
+        cmd = options_from_args(TuneCommand, args)
         options, settings = _options(args, cmd), _settings(args)
         if cmd.resume and not cmd.out:
             raise ValueError("--resume needs --out (the folder of the run to continue)")
@@ -98,10 +98,11 @@ def cmd_tune(args) -> int:
             options, settings = _resumed(args, out)
         if cmd.refly_only:
             committed = json.loads(TUNED_PATH.read_text(encoding="utf-8"))
-            s = refly_only(out, options, settings, committed, workers=cmd.workers)
+            s = refly_only(out, options, settings, committed, workers=cmd.workers,
+                           scheduler=cmd.scheduler)
         else:
             s = tune(out, options, settings, workers=cmd.workers, resume=cmd.resume,
-                     update_defaults=cmd.update_defaults)
+                     update_defaults=cmd.update_defaults, scheduler=cmd.scheduler)
     except (ValueError, RuntimeError, OSError) as e:
         return usage_error(str(e))
     _report(s, cmd, out)
