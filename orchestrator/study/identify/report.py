@@ -153,12 +153,12 @@ def summary(result: IdentifyResult, defaults: dict | None = None) -> dict:
     return out
 
 
-def report_md(result: IdentifyResult, s: dict, command: str) -> str:
+def _header_md(result: IdentifyResult, command: str) -> list[str]:
+    """Title, command, scenario and what each experiment flies."""
     o = result.options
-    ph = s["physics"]
     noise = (f"on (attitude std {o.noise_std:g} rad, rate std {o.noise_std_rate:g} rad/s)"
              if o.noise else "off")
-    lines = [
+    return [
         "# Algorithm 1: identification of the MFISMC's F1 and G",
         "",
         f"Command: `{command}` (started {result.started}, {result.wall_time_s:.1f} s wall).",
@@ -170,16 +170,20 @@ def report_md(result: IdentifyResult, s: dict, command: str) -> str:
         "and applied torque (`*_act`, held over [t_k, t_{k+1})) with the forward difference "
         "of the measured rates, saturated steps dropped (docs/experiments.md, Identification).",
         "",
-        "## Convergence",
-        "",
     ]
+
+
+def _convergence_md(result: IdentifyResult, s: dict) -> list[str]:
+    """The verdict and one table row per experiment."""
+    eps = result.options.eps
+    lines = ["## Convergence", ""]
     if result.converged:
         lines.append(f"**Converged after {s['iterations']} iteration(s)** "
-                     f"(relative change {s['final_change']:.3e} ≤ ε = {o.eps:g}).")
+                     f"(relative change {s['final_change']:.3e} ≤ ε = {eps:g}).")
     else:
         ch = s["final_change"]
         lines.append(f"**Not converged** after {s['iterations']} iteration(s) (last relative "
-                     f"change {'-' if ch is None else f'{ch:.3e}'} > ε = {o.eps:g}).")
+                     f"change {'-' if ch is None else f'{ch:.3e}'} > ε = {eps:g}).")
     lines += [
         "",
         "| iteration | controller | relative change | samples | dropped (saturated) | "
@@ -191,8 +195,14 @@ def report_md(result: IdentifyResult, s: dict, command: str) -> str:
         lines.append(f"| {it.index} | {it.controller} | {ch} | {it.n_samples} | "
                      f"{it.n_saturated} | {_fmt_diag(it.G)} | {it.cond_G:.3f} | "
                      f"{it.wall_time_s:.1f} |")
+    return lines
+
+
+def _estimate_md(result: IdentifyResult, s: dict) -> list[str]:
+    """The final G and F1, and G against diag(1/J)."""
+    ph = s["physics"]
     ref = ph["reference_diag"]
-    lines += [
+    lines = [
         "",
         "![F1 and G per iteration](iterations.png)",
         "",
@@ -216,7 +226,7 @@ def report_md(result: IdentifyResult, s: dict, command: str) -> str:
     ]
     for a, g, r, e in zip("xyz", ph["diag"], ref, ph["diag_rel_error"], strict=True):
         lines.append(f"| {a} | {g:.4f} | {r:.4f} | {100 * e:+.3f} % |")
-    lines += [
+    return lines + [
         "",
         f"Largest relative diagonal error {100 * ph['max_abs_diag_rel_error']:.3f} %; "
         f"largest off-diagonal |G_ij| / |G_ii| {100 * ph['max_offdiag_rel']:.3f} %.",
@@ -224,18 +234,28 @@ def report_md(result: IdentifyResult, s: dict, command: str) -> str:
         "least-squares linearisation of f2 and of what the regressors correlate with along "
         "this flight.",
     ]
-    if "vs_defaults" in s:
-        v = s["vs_defaults"]
-        lines += [
-            "",
-            "## Against the shipped defaults",
-            "",
-            f"`{DEFAULTS_RELATIVE.as_posix()}` ({v['source']}):",
-            f"relative Frobenius difference ‖[F1 G] − [F1 G]_shipped‖ / ‖[F1 G]_shipped‖ = "
-            f"{v['rel_frobenius_FG']:.3e}; G alone {v['rel_frobenius_G']:.3e}; "
-            f"largest |ΔF1| element {v['max_abs_F1_diff']:.4f}.",
-        ]
-    lines.append("")
+
+
+def _vs_defaults_md(s: dict) -> list[str]:
+    """The distance to the shipped defaults (when they could be read)."""
+    if "vs_defaults" not in s:
+        return []
+    v = s["vs_defaults"]
+    return [
+        "",
+        "## Against the shipped defaults",
+        "",
+        f"`{DEFAULTS_RELATIVE.as_posix()}` ({v['source']}):",
+        f"relative Frobenius difference ‖[F1 G] − [F1 G]_shipped‖ / ‖[F1 G]_shipped‖ = "
+        f"{v['rel_frobenius_FG']:.3e}; G alone {v['rel_frobenius_G']:.3e}; "
+        f"largest |ΔF1| element {v['max_abs_F1_diff']:.4f}.",
+    ]
+
+
+def report_md(result: IdentifyResult, s: dict, command: str) -> str:
+    """The text of ``identify.md`` (``s``: :func:`summary` of ``result``)."""
+    lines = [*_header_md(result, command), *_convergence_md(result, s),
+             *_estimate_md(result, s), *_vs_defaults_md(s), ""]
     return "\n".join(lines)
 
 

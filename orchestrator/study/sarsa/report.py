@@ -88,11 +88,10 @@ def _fmt_spread(sp: Mapping, k: str) -> str:
     return f"{d['mean']:.4f} ± {d['sd']:.4f} [{d['min']:.4f}, {d['max']:.4f}]"
 
 
-def write_report(out: Path, summary: Mapping) -> None:
-    """``tune.md``: settings, gains, MAEs, reductions beside the paper, noise-on spread."""
-    b, t = summary["original"], summary["tuned"]
+def _settings_md(summary: Mapping) -> list[str]:
+    """The title, the run's settings, and where the chosen set came from."""
     o = summary["options"]
-    lines = [
+    return [
         "# SARSA tuning of the attitude MFISMC (k1, τ)", "",
         f"Assembly `{summary['assembly']}`, episode length T1 = {summary['t1']:g} s, "
         f"learning with noise {'on' if summary['learn_noise'] else 'off'}; "
@@ -103,10 +102,15 @@ def write_report(out: Path, summary: Mapping) -> None:
         f"/episode down to {o['epsilon_min']}, floors k1 ≥ {o['k1_floor']}, "
         f"τ ≥ {o['tau_floor']}.", "",
         f"Chosen: {summary['chosen_from']}.", "",
-        "## Gains", "",
-        "| channel | k1 original | k1 tuned | τ original | τ tuned |",
-        "|---|---|---|---|---|",
     ]
+
+
+def _gains_md(summary: Mapping) -> list[str]:
+    """Gains and noise-off MAEs, original against tuned, beside the paper's change."""
+    b, t = summary["original"], summary["tuned"]
+    lines = ["## Gains", "",
+             "| channel | k1 original | k1 tuned | τ original | τ tuned |",
+             "|---|---|---|---|---|"]
     for c in CHANNELS:
         lines.append(f"| {c} | {b['gains'][f'k1_{c}']:g} | {t['gains'][f'k1_{c}']:g} | "
                      f"{b['gains'][f'tau_{c}']:g} | {t['gains'][f'tau_{c}']:g} |")
@@ -122,29 +126,41 @@ def write_report(out: Path, summary: Mapping) -> None:
             f"| {c}/{j} | {b['mae'][c]:.4f} | {t['mae'][c]:.4f} | {b['mae'][j]:.4f} | "
             f"{t['mae'][j]:.4f} | {b['S'][c]:.4f} | {t['S'][c]:.4f} | "
             f"{summary['reduction'][c]:+.2f} % | {PAPER_REDUCTION[c]:+.2f} % |")
-    nb, na = summary["noise"]["original"], summary["noise"]["tuned"]
-    lines += [
+    return lines
+
+
+def _noise_md(summary: Mapping) -> list[str]:
+    """The noise-on re-flights: spread per error and the paired change of S."""
+    noise = summary["noise"]
+    nb, na = noise["original"], noise["tuned"]
+    lines = [
         "", f"## Noise on: {nb['n']} re-flights each, plant noise_std = "
-        f"{summary['noise']['noise_std']:g} rad, noise_std_rate = "
-        f"{summary['noise']['noise_std_rate']:g} rad/s, fresh seeds "
-        f"{summary['noise']['seeds']}", "",
+        f"{noise['noise_std']:g} rad, noise_std_rate = "
+        f"{noise['noise_std_rate']:g} rad/s, fresh seeds "
+        f"{noise['seeds']}", "",
         "mean ± sd [min, max] (deg, deg/s)", "",
         "| quantity | original | tuned |", "|---|---|---|",
     ]
     for k in (*ERRORS, *(f"S_{c}" for c in CHANNELS)):
         lines.append(f"| {k} | {_fmt_spread(nb, k)} | {_fmt_spread(na, k)} |")
-    pr = summary["noise"].get("paired_change", {})
+    pr = noise.get("paired_change", {})
     if pr:
         lines += ["", "Paired change of S (same seed, tuned vs original), mean ± sd: " + ", ".join(
             f"{c} {pr[c]['mean']:+.2f} ± {pr[c]['sd']:.2f} %" for c in CHANNELS) + "."]
-    lines += ["", "## Notes", ""]
+    return lines
+
+
+def _notes_md(summary: Mapping) -> list[str]:
+    """What limits the tuning: the rate errors' floor, and the noise-on verdict."""
+    b = summary["original"]
     share = {c: b["mae"][RATE_OF[c]] / b["S"][c] if b["S"][c] else float("nan")
              for c in CHANNELS}
-    lines.append("- Share of the rate error E_j in the original S: " + ", ".join(
+    lines = ["", "## Notes", "", "- Share of the rate error E_j in the original S: " + ", ".join(
         f"{c} {100 * share[c]:.0f} %" for c in CHANNELS) + ". The errors are taken against "
         "the raw set-points (docs/experiments.md, Attitude errors): φ̇d and θ̇d are central "
         "differences of the commanded φd, θd, whose step-to-step jumps no attitude gain can "
-        "follow, so E_p and E_q have a floor that k1 and τ barely move.")
+        "follow, so E_p and E_q have a floor that k1 and τ barely move."]
+    pr = summary["noise"].get("paired_change", {})
     if pr:
         worse = [c for c in CHANNELS if pr[c]["mean"] > 0]
         if worse:
@@ -156,7 +172,12 @@ def write_report(out: Path, summary: Mapping) -> None:
         else:
             lines.append("- With noise on, the tuned set is no worse than the original in "
                          "any channel (paired change above).")
-    lines += [
+    return lines
+
+
+def _files_md(out: Path, summary: Mapping) -> list[str]:
+    """The figures, the files of the run, the wall time."""
+    lines = [
         "", "## Figures", "",
         *((["Reward and S̄ per channel vs episode (one line per agent):", "",
             "![learning curve](learning_curve.png)", ""])
@@ -175,4 +196,12 @@ def write_report(out: Path, summary: Mapping) -> None:
     if summary.get("updated_defaults"):
         lines += ["", f"Written to `{summary['updated_defaults']}`: the copy "
                   "`quadfmu reproduce` re-flies."]
-    atomic_write(Path(out) / "tune.md", "\n".join(lines) + "\n")
+    return lines
+
+
+def write_report(out: Path, summary: Mapping) -> None:
+    """``tune.md``: settings, gains, MAEs, reductions beside the paper, noise-on spread."""
+    out = Path(out)
+    lines = [*_settings_md(summary), *_gains_md(summary), *_noise_md(summary),
+             *_notes_md(summary), *_files_md(out, summary)]
+    atomic_write(out / "tune.md", "\n".join(lines) + "\n")
