@@ -13,7 +13,9 @@ Reduced runs (for a quick end-to-end check; the figures then are not the README'
 ``--t-end S`` sets the flight length of every step (``simulate --t-end``, ``identify
 --t1``, ``compare --t-end``, ``tune --t1`` and, with ``--full``, ``tune-baselines
 --t-end``), ``--seeds N`` the RBF seeds per ASMC preset of both comparisons, and
-``--refly N`` the noise-on re-flights of ``tune``. The report's command line names them.
+``--refly N`` the noise-on re-flights of ``tune``, ``--study-runs N`` the draws of the
+robustness study (``quadfmu sweep studies/robust_table2.toml --runs N``). The report's
+command line names them.
 """
 
 from __future__ import annotations
@@ -22,10 +24,55 @@ import json
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from orchestrator.study.common import REPO, log
+from orchestrator.study.verbs import add_options, option, options_from_args
+
+#: the robustness study whose reduced version the main job runs (docs/sweep.md)
+STUDY = REPO / "studies" / "robust_table2.toml"
+
+
+@dataclass(frozen=True)
+class ReproduceOptions:
+    """The options of ``quadfmu reproduce``: the one source of their defaults and help.
+
+    The defaults are the study the README describes; ``t_end``, ``seeds`` below 3,
+    ``refly`` and ``study_runs`` below 10 reduce it for a quick end-to-end check.
+    """
+
+    out: str | None = option(None, help="output folder (default: new folder in results/)")
+    full: bool = option(False, help="re-learn everything (baseline tuning, SARSA) instead of "
+                                    "re-flying the committed results")
+    seeds: int = option(3, help="RBF seeds per ASMC preset in both comparisons "
+                                "(default {default})")
+    t_end: float | None = option(None, type=float, metavar="S",
+                                 help="reduced run: every step's flight length, s (simulate "
+                                      "--t-end, identify --t1, compare --t-end, tune --t1, "
+                                      "sweep --t-end, with --full also tune-baselines "
+                                      "--t-end; default: each verb's own, the README's study)")
+    refly: int | None = option(None, type=int, metavar="N",
+                               help="reduced run: tune's noise-on re-flights of each gain set "
+                                    "(default: tune's, 5)")
+    study_runs: int = option(10, metavar="N",
+                             help="draws of the robustness study (sweep --runs; default "
+                                  "{default}; the full study is 200 draws)")
+
+    def __post_init__(self):
+        if self.t_end is not None and not self.t_end > 0:
+            raise ValueError(f"--t-end {self.t_end:g}: must be > 0 s")
+        for name in ("seeds", "refly", "study_runs"):
+            value = getattr(self, name)
+            if value is not None and value < 1:
+                raise ValueError(f"--{name.replace('_', '-')} {value}: must be >= 1")
+
+    def reduced(self) -> dict:
+        """The options that differ from the README's study (``out`` and ``full`` aside)."""
+        base = ReproduceOptions()
+        return {f.name: getattr(self, f.name) for f in fields(self)
+                if f.name not in ("out", "full") and getattr(self, f.name) != getattr(base,
+                                                                                      f.name)}
 
 
 @dataclass(frozen=True)
@@ -38,45 +85,48 @@ class Step:
     report: str  # the Markdown file the step writes in its folder
 
 
-def steps(out: Path, full: bool, seeds: int, t_end: float | None = None,
-          refly: int | None = None) -> list[Step]:
+def steps(out: Path, opts: ReproduceOptions = ReproduceOptions()) -> list[Step]:
     """The sub-commands of the study, in order (the build excepted).
 
-    ``t_end`` (None: each verb's default) is passed as every step's flight length;
-    ``refly`` (None: tune's default) as tune's number of noise-on re-flights.
+    ``opts.t_end`` (None: each verb's default) is passed as every step's flight length,
+    ``opts.refly`` (None: tune's default) as tune's number of noise-on re-flights.
     """
     fmus = str(out / "fmus")
     common = ("--fmu-dir", fmus)
+    seeds = ("--seeds", str(opts.seeds))
 
     def length(flag: str) -> tuple:
-        return () if t_end is None else (flag, f"{t_end:g}")
+        return () if opts.t_end is None else (flag, f"{opts.t_end:g}")
 
-    refly_arg = () if refly is None else ("--refly", str(refly))
+    refly_arg = () if opts.refly is None else ("--refly", str(opts.refly))
     s = [
         Step("paper", "The paper's scenario (Fig. 2 assembly, 100 s circle)",
              ("simulate", *length("--t-end"), *common), "report.md"),
         Step("identify", "Algorithm 1: identification of F1 and G (Fig. 4)",
              ("identify", *length("--t1"), *common), "identify.md"),
     ]
-    if full:
+    if opts.full:
         s.append(Step("tune-baselines", "Tuning of the position baselines (spiral flight)",
                       ("tune-baselines", *length("--t-end"), *common), "tuning.md"))
     s += [
         Step("compare", "Table 2, Figs. 3, 5, 6 (nominal) and Fig. 7 (measurement noise, "
              "variance 2.5e-5 rad²): all controllers",
-             ("compare", "--noise", "--seeds", str(seeds), *length("--t-end"), *common),
-             "report.md"),
+             ("compare", "--noise", *seeds, *length("--t-end"), *common), "report.md"),
         Step("compare-mass20", "Mass under-estimate: every controller believes m = 1.2 kg",
-             ("compare", "--scenario", "mass-20", "--seeds", str(seeds), *length("--t-end"),
-              *common), "report.md"),
+             ("compare", "--scenario", "mass-20", *seeds, *length("--t-end"), *common),
+             "report.md"),
     ]
-    if full:
+    if opts.full:
         s.append(Step("tune", "SARSA tuning of the MFISMC gains (Fig. 8)",
                       ("tune", *length("--t1"), *refly_arg, *common), "tune.md"))
     else:
         s.append(Step("tune", "SARSA: the committed tuned gains re-flown (Fig. 8)",
                       ("tune", "--refly-only", *length("--t1"), *refly_arg, *common),
                       "tune.md"))
+    s.append(Step("sweep", f"Robustness: Table 2 over {opts.study_runs} draws of an uncertain "
+                  "plant (reduced robust Table 2)",
+                  ("sweep", str(STUDY), "--runs", str(opts.study_runs), *length("--t-end"),
+                   *common), "report.md"))
     return s
 
 
@@ -99,40 +149,33 @@ def _relink(text: str, folder: str) -> str:
     return re.sub(r"\]\((?!https?:|/)([^)]+)\)", lambda m: f"]({folder}/{m.group(1)})", text)
 
 
-def command_line(out: Path, full: bool = False, seeds: int = 3, t_end: float | None = None,
-                 refly: int | None = None) -> str:
+def command_line(opts: ReproduceOptions) -> str:
     """The ``quadfmu reproduce`` command of these options (for the report)."""
-    parts = ["quadfmu reproduce", f"--out {out}"]
-    if full:
+    parts = ["quadfmu reproduce", f"--out {opts.out}"]
+    if opts.full:
         parts.append("--full")
-    if seeds != 3:
-        parts.append(f"--seeds {seeds}")
-    if t_end is not None:
-        parts.append(f"--t-end {t_end:g}")
-    if refly is not None:
-        parts.append(f"--refly {refly}")
+    for name, value in opts.reduced().items():
+        shown = f"{value:g}" if isinstance(value, float) else str(value)
+        parts.append(f"--{name.replace('_', '-')} {shown}")
     return " ".join(parts)
 
 
-def _reduced_note(seeds: int, t_end: float | None, refly: int | None) -> list[str]:
+def _reduced_note(opts: ReproduceOptions) -> list[str]:
     """The report's warning that a reduced run's figures are not the README's."""
-    if seeds == 3 and t_end is None and refly is None:
+    if not opts.reduced():
         return []
-    what = [f"flights of {t_end:g} s" if t_end is not None else "each verb's flight length",
-            f"{seeds} RBF seed(s) per ASMC preset"]
-    if refly is not None:
-        what.append(f"{refly} noise-on re-flight(s) in tune")
+    what = [f"flights of {opts.t_end:g} s" if opts.t_end is not None
+            else "each verb's flight length",
+            f"{opts.seeds} RBF seed(s) per ASMC preset",
+            f"{opts.study_runs} draw(s) of the robustness study"]
+    if opts.refly is not None:
+        what.append(f"{opts.refly} noise-on re-flight(s) in tune")
     return [f"**Reduced run** ({', '.join(what)}): its figures are not the README's.", ""]
 
 
-def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None = None,
-              refly: int | None = None) -> int:
-    """Run the study into ``out``; returns the number of failed steps.
-
-    ``t_end`` and ``refly`` reduce the run (see :func:`steps`); None keeps each verb's
-    default, the study the README describes.
-    """
-    out = Path(out)
+def reproduce(opts: ReproduceOptions) -> int:
+    """Run the study into ``opts.out``; returns the number of failed steps."""
+    out = Path(opts.out)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     log(f"reproduce: building the FMUs into {out / 'fmus'}")
@@ -141,7 +184,7 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None
         log(f"reproduce: build failed, see {out / 'build.log'}")
         return 1
     done = [("build", "Build of the FMUs", code, wall, None)]
-    for st in steps(out, full, seeds, t_end=t_end, refly=refly):
+    for st in steps(out, opts):
         folder = out / st.name
         log(f"reproduce: {st.name}: quadfmu {' '.join(st.argv)}")
         code, wall = _run((*st.argv, "--out", str(folder)), REPO, out / f"{st.name}.log")
@@ -149,15 +192,23 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None
         log(f"reproduce: {st.name}: {status}, {wall:.0f} s")
         done.append((st.name, st.title, code, wall, folder / st.report))
     total = time.perf_counter() - t_all
+    _write_report(out, opts, done, total)
+    failed = sum(1 for _, _, c, _, _ in done if c)
+    log(f"reproduce: wrote {out / 'report.md'} ({total / 60:.1f} min, {failed} failed)")
+    return failed
+
+
+def _write_report(out: Path, opts: ReproduceOptions, done: list, total: float) -> None:
     lines = [
         "# quadfmu: reproduction of An, Zhou & Wang (2024)",
         "",
-        f"Command: `{command_line(out, full, seeds, t_end, refly)}`; "
-        f"total wall time {total / 60:.1f} min.",
+        f"Command: `{command_line(opts)}`; total wall time {total / 60:.1f} min.",
         "",
-        *_reduced_note(seeds, t_end, refly),
+        *_reduced_note(opts),
         "By default the committed identified F1, G and tuned gains are re-flown and a "
-        "fresh identification is shown beside them; `--full` re-learns everything.",
+        "fresh identification is shown beside them; `--full` re-learns everything. The "
+        f"robustness study runs {opts.study_runs} of its 200 draws "
+        f"(`quadfmu sweep {STUDY.relative_to(REPO)}` runs them all).",
         "",
         "| step | status | wall [s] |",
         "|---|---|---|",
@@ -175,40 +226,27 @@ def reproduce(out: Path, full: bool = False, seeds: int = 3, t_end: float | None
     summary = {n: {"exit": c, "wall_s": w} for n, _, c, w, _ in done}
     summary["total_wall_s"] = total
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    failed = sum(1 for _, _, c, _, _ in done if c)
-    log(f"reproduce: wrote {out / 'report.md'} ({total / 60:.1f} min, {failed} failed)")
-    return failed
 
 
 def _cmd(args) -> int:
     from orchestrator.study.verbs import new_out_dir, usage_error
 
-    if args.t_end is not None and not args.t_end > 0:
-        return usage_error(f"--t-end {args.t_end:g}: must be > 0 s")
-    if args.seeds < 1 or (args.refly is not None and args.refly < 1):
-        return usage_error("--seeds and --refly must be >= 1")
-    out = Path(args.out) if args.out else new_out_dir(REPO / "results", "reproduce")
-    failed = reproduce(out, full=args.full, seeds=args.seeds, t_end=args.t_end,
-                       refly=args.refly)
-    return 1 if failed else 0
+    try:
+        opts = options_from_args(ReproduceOptions, args)
+    except ValueError as e:
+        return usage_error(str(e))
+    if opts.out is None:
+        from dataclasses import replace
+
+        opts = replace(opts, out=str(new_out_dir(REPO / "results", "reproduce")))
+    return 1 if reproduce(opts) else 0
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser(
         "reproduce",
-        help="the whole study (build, scenario, identification, Table 2, noise, mass, SARSA) "
-             "into one report.md",
+        help="the whole study (build, scenario, identification, Table 2, noise, mass, SARSA, "
+             "a reduced robustness study) into one report.md",
     )
-    p.add_argument("--out", default=None, help="output folder (default: new folder in results/)")
-    p.add_argument("--full", action="store_true",
-                   help="re-learn everything (baseline tuning, SARSA) instead of re-flying")
-    p.add_argument("--seeds", type=int, default=3,
-                   help="RBF seeds per ASMC preset in both comparisons (default 3)")
-    p.add_argument("--t-end", type=float, default=None, metavar="S",
-                   help="reduced run: every step's flight length, s (simulate --t-end, "
-                        "identify --t1, compare --t-end, tune --t1, with --full also "
-                        "tune-baselines --t-end; default: each verb's own, the README's study)")
-    p.add_argument("--refly", type=int, default=None, metavar="N",
-                   help="reduced run: tune's noise-on re-flights of each gain set "
-                        "(default: tune's, 5)")
+    add_options(p, ReproduceOptions)
     p.set_defaults(func=_cmd)

@@ -35,7 +35,9 @@ from tests.claims.conftest import REPO, quadfmu
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
-REDUCED = ("--t-end", "3", "--seeds", "1", "--refly", "2")
+REDUCED = ("--t-end", "3", "--seeds", "1", "--refly", "2", "--study-runs", "1")
+#: the same options as the verb reads them
+OPTS = rp.ReproduceOptions(t_end=3.0, seeds=1, refly=2, study_runs=1)
 
 #: the figures each step's report links (file names inside the step's folder)
 FIGURES = {
@@ -47,6 +49,7 @@ FIGURES = {
     "compare-mass20": ("fig3_position_errors.png", "fig5_attitude.png",
                        "fig6_attitude_errors.png"),
     "tune": ("fig8_mae.png",),
+    "sweep": ("box_rms_ex.png", "box_rms_ez.png", "box_saturated_steps_after_1s.png"),
 }
 
 
@@ -149,7 +152,7 @@ def test_every_step_ok(run):
     proc, out = run["proc"], run["out"]
     assert proc.returncode == 0, proc.stdout + proc.stderr
     summary = json.loads((out / "summary.json").read_text())
-    names = ["build", *(s.name for s in rp.steps(out, full=False, seeds=1))]
+    names = ["build", *(s.name for s in rp.steps(out, OPTS))]
     assert [k for k in summary if k != "total_wall_s"] == names
     assert all(summary[n]["exit"] == 0 for n in names), summary
     report = (out / "report.md").read_text()
@@ -160,7 +163,8 @@ def test_every_step_ok(run):
 
 def test_report_names_the_reduced_run(run):
     report = (run["out"] / "report.md").read_text()
-    assert f"`quadfmu reproduce --out {run['out']} --seeds 1 --t-end 3 --refly 2`" in report
+    assert (f"`quadfmu reproduce --out {run['out']} --seeds 1 --t-end 3 --refly 2 "
+            "--study-runs 1`") in report
     assert "**Reduced run**" in report and "not the README's" in report
     # and every step was given the reduced options
     logs = {n: (run["out"] / f"{n}.log") for n in FIGURES}
@@ -179,7 +183,7 @@ def test_each_section_present_with_its_figures_linked_and_existing(run):
     out = run["out"]
     report = (out / "report.md").read_text()
     sections = _sections(report)
-    steps = rp.steps(out, full=False, seeds=1)
+    steps = rp.steps(out, OPTS)
     assert list(sections) == [s.title for s in steps]
     for st in steps:
         body = sections[st.title]
@@ -201,7 +205,7 @@ def test_each_section_present_with_its_figures_linked_and_existing(run):
 def test_no_process_of_the_run_writes_into_the_repository(run):
     writes = run["writes"]
     out = str(run["out"])
-    # the hook ran in reproduce and in each sub-command (build + 5 steps), and saw the
+    # the hook ran in reproduce and in each sub-command (build + 6 steps), and saw the
     # outputs: were it blind, this test could not fail
     under_out = {pid for pid, paths in writes.items() if any(p.startswith(out) for p in paths)}
     assert len(under_out) >= 1 + 1 + len(FIGURES), sorted(writes)

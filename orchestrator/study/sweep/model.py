@@ -74,7 +74,7 @@ TABLE2_KEYS = ("proposed", "pid", "bs", "smc")
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,39}")
 _PARAM = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+(,[0-9]+)*\])?")
 _TOP = ("name", "description", "assembly", "seed", "draws", "t_end", "metrics", "set",
-        "noise", "variants", "uncertain", "nominal", "runs")
+        "noise", "variants", "uncertain", "nominal", "runs", "fmu_dir")
 _MAX_DRAWS = 10_000_000
 
 
@@ -176,6 +176,8 @@ class Study:
         Also fly each variant once at the nominal parameters (draw -1).
     runs : int or None
         Keep only the first ``runs`` draws.
+    fmu_dir : str or None
+        Absolute folder of the FMUs (None: the assembly's own ``fmu_dir``).
     name, description : str
     source : str
         The file it was read from (messages only; not compared).
@@ -192,6 +194,7 @@ class Study:
     noise_seeds: tuple[str, ...] = ()
     nominal: bool = True
     runs: int | None = None
+    fmu_dir: str | None = None
     name: str = "study"
     description: str = ""
     source: str = field(default="<study>", compare=False)

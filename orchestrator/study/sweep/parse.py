@@ -234,8 +234,21 @@ def parse_study(data: Mapping, file: str = "<study>", base_dir: str | Path = "."
     runs = data.get("runs")
     if runs is not None:
         _check_int(runs, file, "runs", 1)
+    fmu_dir = data.get("fmu_dir")
+    if fmu_dir is not None:
+        fmu_dir = _check_folder(fmu_dir, file, "fmu_dir", base_dir)
     return Study(str(path), variants, uncertain, seed, draws, t_end, tuple(metrics), fixed,
-                 tuple(seeds), nominal, runs, name, description, file)
+                 tuple(seeds), nominal, runs, fmu_dir, name, description, file)
+
+
+def _check_folder(value, file: str, key: str, base_dir: str | Path) -> str:
+    """An existing folder (relative to ``base_dir``), as an absolute path."""
+    if not isinstance(value, str) or not value:
+        raise StudyError(file, key, value, "must be the path of a folder")
+    path = (Path(base_dir) / value).resolve()
+    if not path.is_dir():
+        raise StudyError(file, key, value, f"no such folder ({path})")
+    return str(path)
 
 
 def load_study(path: str | Path) -> Study:
@@ -280,6 +293,8 @@ def dumps_study(study: Study) -> str:
         lines.append(f"t_end = {_value(study.t_end)}")
     if study.runs is not None:
         lines.append(f"runs = {study.runs}")
+    if study.fmu_dir is not None:
+        lines.append(f"fmu_dir = {_value(study.fmu_dir)}")
     lines += [f"metrics = {_value(list(study.metrics))}", f"nominal = {_value(study.nominal)}",
               f"set = {_inline(study.fixed)}", f"noise = {{ seeds = {_value(study.noise_seeds)} }}"]
     for v in study.variants:
@@ -295,8 +310,9 @@ def dumps_study(study: Study) -> str:
     return "\n".join(lines) + "\n"
 
 
-def with_overrides(study: Study, runs: int | None = None, t_end: float | None = None) -> Study:
-    """Apply ``--runs`` and ``--t-end`` (None keeps the study's), checked.
+def with_overrides(study: Study, runs: int | None = None, t_end: float | None = None,
+                   fmu_dir: str | None = None) -> Study:
+    """Apply ``--runs``, ``--t-end`` and ``--fmu-dir`` (None keeps the study's), checked.
 
     Raises
     ------
@@ -309,4 +325,6 @@ def with_overrides(study: Study, runs: int | None = None, t_end: float | None = 
         out = replace(out, runs=runs)
     if t_end is not None:
         out = replace(out, t_end=_check_positive(t_end, study.source, "--t-end"))
+    if fmu_dir is not None:
+        out = replace(out, fmu_dir=_check_folder(fmu_dir, "command line", "--fmu-dir", "."))
     return out

@@ -200,7 +200,7 @@ def make_plan(study: Study) -> Plan:
         Naming the key of the study file at fault.
     """
     try:
-        base = load_assembly(study.assembly, check=False)
+        base = load_assembly(study.assembly, fmu_dir=study.fmu_dir, check=False)
         asm.check_assembly(base)
     except asm.AssemblyError as exc:
         raise StudyError(study.source, "assembly", study.assembly, str(exc)) from None

@@ -41,6 +41,8 @@ def register(sub) -> None:
     p.add_argument("--scheduler", default=None,
                    help="address of a running Dask scheduler (tcp://HOST:PORT, tls://...)")
     p.add_argument("--runs", type=int, default=None, help="keep only the first N draws")
+    p.add_argument("--fmu-dir", default=None,
+                   help="folder of the FMUs (default: the assembly's fmu_dir)")
     p.add_argument("--t-end", type=float, default=None, help="flight length, s")
     p.add_argument("--resume", action="store_true",
                    help="continue the study in DIR (the study must equal DIR/study.toml)")
@@ -90,7 +92,8 @@ def cmd_sweep(args) -> int:
             if not args.resume:
                 return _err("give a study file (or --resume with --out DIR)")
             source = stored
-        study = with_overrides(load_study(source), runs=args.runs, t_end=args.t_end)
+        study = with_overrides(load_study(source), runs=args.runs, t_end=args.t_end,
+                               fmu_dir=args.fmu_dir)
         options = ExecutorOptions(workers=args.workers, scheduler=args.scheduler)
         plan = make_plan(study)
         if args.resume:
