@@ -40,8 +40,10 @@ import logging
 import math
 import os
 import shutil
+import sys
 import tempfile
 import threading
+import urllib.parse
 import zipfile
 from collections import deque
 from collections.abc import Iterable, Mapping, Sequence
@@ -77,6 +79,7 @@ __all__ = [
     "Variable",
     "coerce_value",
     "extract_fmu",
+    "extraction_root",
     "fmu_info",
     "read_dependencies",
     "read_interval_outputs",
@@ -188,6 +191,8 @@ class Variable:
     start : object
         The declared start value (string form as fmpy returns it), or None.
     unit, description : str or None
+    min, max : float or None
+        The declared range (``min``/``max`` of the variable or of its declared type).
     """
 
     name: str
@@ -199,6 +204,8 @@ class Variable:
     start: object = None
     unit: str | None = None
     description: str | None = None
+    min: float | None = None
+    max: float | None = None
 
 
 @dataclass(frozen=True)
@@ -244,6 +251,12 @@ class FMUInfo:
         default_factory=lambda: MappingProxyType({})
     )
     default_experiment: DefaultExperiment | None = None
+    generation_tool: str | None = None
+
+    @property
+    def is_pythonfmu(self) -> bool:
+        """Whether pythonfmu generated the FMU (its wrapper reads resource locations raw)."""
+        return (self.generation_tool or "").lower().startswith("pythonfmu")
 
     def feedthrough(self, output: str) -> tuple[str, ...]:
         """The inputs on which an output depends directly, in declaration order.
@@ -372,7 +385,10 @@ def _read_info(path: Path) -> FMUInfo:
             start=sv.start,
             unit=sv.unit if sv.unit is not None else getattr(sv.declaredType, "unit", None),
             description=sv.description,
+            min=_bound(sv, "min"),
+            max=_bound(sv, "max"),
         )
+    _check_value_references(path, variables)
     interval = read_interval_outputs(xml)
     outputs = {n for n, v in variables.items() if v.causality == "output"}
     unknown = [n for n in interval if n not in outputs]
@@ -397,7 +413,48 @@ def _read_info(path: Path) -> FMUInfo:
         interval_outputs=frozenset(interval),
         dependencies=MappingProxyType(read_dependencies(xml)),
         default_experiment=_default_experiment(md.defaultExperiment),
+        generation_tool=md.generationTool,
     )
+
+
+def _bound(sv, key: str) -> float | None:
+    """A variable's ``min`` or ``max`` (its own, else its declared type's), as a float."""
+    value = getattr(sv, key, None)
+    if value in (None, ""):
+        value = getattr(sv.declaredType, key, None) if sv.declaredType is not None else None
+    try:
+        return None if value in (None, "") else float(value)
+    except (TypeError, ValueError):
+        return None
+
+
+_PORTS = ("input", "output", "parameter")
+
+
+def _check_value_references(path: Path, variables: Mapping[str, Variable]) -> None:
+    """Refuse value references shared in a way FMI 2.0's aliases do not allow.
+
+    Variables of one base type may share a value reference only as aliases: at most one
+    of them an input, output or parameter, and at most one with a start value. Two ports
+    on one value reference would make the master read or set the wrong variable.
+    """
+    groups: dict[tuple[str, int], list[Variable]] = {}
+    for var in variables.values():
+        kind = "Integer" if var.type == "Enumeration" else var.type
+        groups.setdefault((kind, var.value_reference), []).append(var)
+    for (kind, vr), group in groups.items():
+        if len(group) < 2:
+            continue
+        ports = [v for v in group if v.causality in _PORTS]
+        starts = [v for v in group if v.start is not None]
+        if len(ports) > 1 or len(starts) > 1:
+            names = ", ".join(f"{v.name!r} ({v.causality})" for v in group)
+            raise FMUFormatError(
+                f"{path}: modelDescription.xml gives the {kind} value reference {vr} to "
+                f"{names}; variables may share a value reference only as aliases (FMI 2.0: "
+                "at most one of them an input, output or parameter, at most one with a "
+                "start value)"
+            )
 
 
 def read_dependencies(xml: bytes | str) -> dict[str, tuple[str, ...] | None]:
@@ -450,6 +507,49 @@ def _default_experiment(element) -> DefaultExperiment | None:
 
 _extract_cache: dict[tuple[str, int, int], Path] = {}
 _extract_owner: dict[Path, int] = {}
+_root_cache: dict[str, Path] = {}
+
+
+def uri_safe(path: str | os.PathLike) -> bool:
+    """Whether ``Path(path).as_uri()`` leaves the path as it is (no percent-encoding).
+
+    pythonfmu 0.7.0's wrapper strips ``file://`` from the resource location and decodes
+    only ``%20``: a folder whose URI holds any other escape (a non-ASCII character, a
+    ``%``) is looked for under a wrong name and the FMU crashes the host in
+    ``fmi2Instantiate`` (docs/tools.md, pythonfmu and percent-encoded paths).
+    """
+    text = Path(path).as_posix()
+    return urllib.parse.quote(text, safe="/:") == text
+
+
+def extraction_root() -> Path:
+    """The folder under which FMUs are extracted: the temporary folder when its path is
+    :func:`uri_safe`, else the first safe, writable one of ``/tmp``, ``/var/tmp``,
+    ``/dev/shm`` and ``~/.cache``.
+
+    Raises
+    ------
+    FMUFormatError
+        When none of them is safe and writable (naming ``TMPDIR`` and the rule).
+    """
+    tmp = tempfile.gettempdir()
+    cached = _root_cache.get(tmp)
+    if cached is not None and cached.is_dir():
+        return cached
+    candidates = [Path(tmp)]
+    if os.name == "posix":
+        candidates += [Path("/tmp"), Path("/var/tmp"), Path("/dev/shm")]
+    candidates.append(Path.home() / ".cache")
+    for folder in candidates:
+        if uri_safe(folder) and folder.is_dir() and os.access(folder, os.W_OK | os.X_OK):
+            _root_cache[tmp] = folder
+            return folder
+    raise FMUFormatError(
+        f"no folder to extract FMUs into: the temporary folder {tmp!r} (TMPDIR) has a "
+        "character that a file URI percent-encodes (not ASCII, '%', a space ...), and "
+        "none of /tmp, /var/tmp, /dev/shm, ~/.cache is usable; pythonfmu FMUs need a "
+        "resource folder whose path is letters, digits and '_.-/': set TMPDIR to one"
+    )
 
 
 def extract_fmu(path: str | os.PathLike) -> Path:
@@ -474,7 +574,9 @@ def extract_fmu(path: str | os.PathLike) -> Path:
         folder = _extract_cache.get(key)
         if folder is not None and folder.is_dir():
             return folder
-        folder = Path(tempfile.mkdtemp(prefix=f"quadfmu_{path.stem}_"))
+        stem = "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_"
+                       for c in path.stem)
+        folder = Path(tempfile.mkdtemp(prefix=f"quadfmu_{stem}_", dir=extraction_root()))
         try:
             with zipfile.ZipFile(path) as archive:
                 for name in archive.namelist():
@@ -495,6 +597,41 @@ def _remove_extracted() -> None:
     for folder, owner in list(_extract_owner.items()):
         if owner == pid:
             shutil.rmtree(folder, ignore_errors=True)
+
+
+def remove_extracted() -> None:
+    """Remove the folders this process extracted (what exit does; for a host that ends
+    the process without running exit handlers, e.g. on a second Ctrl-C)."""
+    _remove_extracted()
+
+
+def resource_location(folder: Path, pythonfmu: bool) -> str:
+    """The ``fmi2Instantiate`` resource location of an extracted FMU.
+
+    A file URI (``Path.as_uri()``) in general; for a pythonfmu FMU ``file://`` and the
+    path unescaped, which is what its wrapper reads (it strips ``file://`` and decodes only
+    ``%20``). Under :func:`extraction_root` both are the same string.
+    """
+    resources = folder / "resources"
+    if pythonfmu:
+        return "file://" + resources.as_posix()
+    return resources.as_uri()
+
+
+def _dedupe_sys_path(before: int) -> None:
+    """Drop the entries the last instantiation added to ``sys.path`` that were there
+    already (pythonfmu 0.7.0 adds its resources folder at every instantiation)."""
+    if len(sys.path) <= before:
+        return
+    seen: set[str] = set()
+    kept = []
+    for entry in sys.path:
+        if entry in seen:
+            continue
+        seen.add(entry)
+        kept.append(entry)
+    if len(kept) != len(sys.path):
+        sys.path[:] = kept
 
 
 # ---------------------------------------------------------------------------------------
@@ -844,12 +981,19 @@ class FMUInstance:
         _log_sinks[self._log_id] = self.messages
         addLoggerProxy(ctypes.byref(callbacks))
         self._callbacks = callbacks  # keep alive as long as the instance
-        try:
-            self._slave.instantiate(callbacks=callbacks, loggingOn=True)
-        except Exception as exc:
+        location = resource_location(folder, self.info.is_pythonfmu)
+        path_length = len(sys.path)
+        slave = self._slave
+        slave.callbacks = callbacks
+        slave.component = slave.fmi2Instantiate(
+            self.name.encode("utf-8"), 1, self.info.guid.encode("utf-8"),  # fmi2CoSimulation
+            location.encode("utf-8"), ctypes.byref(callbacks), 0, 1)
+        _dedupe_sys_path(path_length)
+        if slave.component is None:
             _log_sinks.pop(self._log_id, None)
             self._unload()
-            raise FMUError(self.name, "fmi2Instantiate", reason=self.reason(str(exc))) from exc
+            raise FMUError(self.name, "fmi2Instantiate",
+                           reason=self.reason("fmi2Instantiate returned NULL"))
         self.component = self._slave.component
         dll = self._slave.dll
         self.set_real = dll.fmi2SetReal
