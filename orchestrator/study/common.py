@@ -11,10 +11,8 @@ catalogue, :mod:`orchestrator.fmubuild.catalogue`.
 
 from __future__ import annotations
 
-import os
 import sys
-from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -87,42 +85,6 @@ def fly(f: Flight, progress: bool = False):
 
     return master.run(build_assembly(f), params=dict(f.params) or None, t_end=f.t_end,
                       dt=f.dt, ordering=f.ordering, record=f.record, progress=progress)
-
-
-def default_workers() -> int:
-    return max(1, min(os.cpu_count() or 1, 8))
-
-
-def parallel_map(fn: Callable, items: Sequence, workers: int | None = None,
-                 progress: Callable[[int, int, object], None] | None = None) -> list:
-    """``[fn(x) for x in items]`` in separate processes, results in input order.
-
-    ``fn`` must be a module-level function (picklable). ``workers=1`` runs in this
-    process (no pool). ``progress(done, total, item)`` is called as results arrive.
-    """
-    items = list(items)
-    workers = default_workers() if workers is None else workers
-    if workers <= 1 or len(items) <= 1:
-        out = []
-        for i, x in enumerate(items):
-            out.append(fn(x))
-            if progress:
-                progress(i + 1, len(items), x)
-        return out
-    import multiprocessing as mp
-
-    ctx = mp.get_context("spawn")  # a fresh interpreter per worker: no inherited FMU state
-    results: list = [None] * len(items)
-    with ProcessPoolExecutor(max_workers=min(workers, len(items)), mp_context=ctx) as ex:
-        futs = {ex.submit(fn, x): i for i, x in enumerate(items)}
-        from concurrent.futures import as_completed
-
-        for done, fut in enumerate(as_completed(futs), start=1):
-            i = futs[fut]
-            results[i] = fut.result()
-            if progress:
-                progress(done, len(items), items[i])
-    return results
 
 
 def log(msg: str) -> None:

@@ -20,7 +20,8 @@ worker up to ``distributed.scheduler.allowed-failures`` times, then its outcome 
 ``KilledWorker``. Worker plugins (e.g. the FMU cache) are registered with the client, so
 workers that join or restart later get them too.
 
-Switching a verb from :func:`orchestrator.study.common.parallel_map`::
+Every verb that flies independent flights (compare, tune-baselines, identify, tune, sweep)
+runs them this way::
 
     with Executor(workers=args.workers, scheduler=args.scheduler) as ex:
         results = ex.map(run_job, jobs, progress=progress)

@@ -93,49 +93,95 @@ def add_run_arguments(p, set_help: str) -> None:
 
 
 # -- flags from an options dataclass --------------------------------------------------
-def option(default, help: str, **argparse_kw):
+_KEY = "cli"
+
+
+def option(default=dataclasses.MISSING, help: str = "", *, flag: str | None = None,
+           to_cli=None, from_cli=None, **argparse_kw):
     """A field of a frozen options dataclass that is also a flag of its verb.
+
+    The dataclass's default is the one default: argparse holds none, and the help shows
+    it (``{default}`` in ``help`` places it; otherwise `` (default: X)`` is appended when
+    the help does not mention a default itself).
 
     Parameters
     ----------
-    default : object
-        The one default (the dataclass's); ``{default}`` in ``help`` shows it.
+    default : object, optional
+        The field's default. A field without one must be given by the verb (e.g. ``out``).
     help : str
         The flag's help text.
+    flag : str, optional
+        The flag (default ``--`` and the field name with ``_`` as ``-``).
+    to_cli : callable, optional
+        The default as the command line writes it (for the help: a tuple as ``1,2,3``).
+    from_cli : callable, optional
+        The parsed value as the field takes it (e.g. ``tuple`` of an ``nargs`` list).
     **argparse_kw
-        ``flag`` (default ``--name-with-dashes``) and ``add_argument`` keywords
-        (``type``, ``metavar``, ``action``, ...).
+        ``add_argument`` keywords (``type``, ``choices``, ``nargs``, ``metavar``, ...).
     """
-    return dataclasses.field(default=default, metadata={"help": help, **argparse_kw})
+    meta = {_KEY: {"help": help, "flag": flag, "to_cli": to_cli, "from_cli": from_cli,
+                   "kw": argparse_kw}}
+    if default is dataclasses.MISSING:
+        return dataclasses.field(metadata=meta)
+    return dataclasses.field(default=default, metadata=meta)
 
 
-def add_options(parser, cls) -> None:
+def cli_fields(cls) -> list[dataclasses.Field]:
+    """The fields of ``cls`` declared with :func:`option`, in declaration order."""
+    return [f for f in dataclasses.fields(cls) if _KEY in f.metadata]
+
+
+def _shown(f: dataclasses.Field) -> str:
+    value, conv = f.default, f.metadata[_KEY]["to_cli"]
+    if conv is not None and value is not None:
+        value = conv(value)
+    if isinstance(value, float):
+        return f"{value:g}"
+    if isinstance(value, list | tuple):
+        return " ".join(map(str, value))
+    return str(value)
+
+
+def add_options(parser, cls, skip=()) -> None:
     """Add one flag per :func:`option` field of the dataclass ``cls`` to ``parser``.
 
-    A ``False`` default gives ``store_true``; otherwise the type is the default's (str for
-    a ``None`` default unless ``type`` is given). argparse holds no default
-    (``argparse.SUPPRESS``): a flag not given is absent from the namespace, so the
-    dataclass fills it in (:func:`options_from_args`) and a verb can see what was given
-    (:func:`given_options`).
+    A ``False`` default gives ``store_true`` (``True``: ``store_false``); otherwise the
+    type is ``type`` or the default's (str for a ``None`` default). argparse holds no
+    default (``argparse.SUPPRESS``): a flag not given is absent from the namespace, so
+    the dataclass fills it in (:func:`options_from_args`) and a verb can see what was
+    given (:func:`given_options`).
     """
-    for f in dataclasses.fields(cls):
-        if "help" not in f.metadata:
+    for f in cli_fields(cls):
+        if f.name in skip:
             continue
-        kw = dict(f.metadata)
-        flag = kw.pop("flag", "--" + f.name.replace("_", "-"))
-        shown = f"{f.default:g}" if isinstance(f.default, float) else str(f.default)
-        kw["help"] = kw["help"].replace("{default}", shown)
-        if f.default is False:
-            kw.setdefault("action", "store_true")
-        elif "action" not in kw:
-            kw.setdefault("type", str if f.default is None else type(f.default))
+        m = f.metadata[_KEY]
+        kw = dict(m["kw"])
+        flag = m["flag"] or "--" + f.name.replace("_", "-")
+        text = m["help"]
+        has_default = f.default is not dataclasses.MISSING
+        if "{default}" in text:
+            text = text.replace("{default}", _shown(f))
+        elif has_default and f.default is not None and not isinstance(f.default, bool) \
+                and "default" not in text:
+            text = f"{text} (default: {_shown(f)})"
+        kw["help"] = text
+        if isinstance(f.default, bool) and "type" not in kw:
+            kw.setdefault("action", "store_false" if f.default else "store_true")
+        elif "action" not in kw and "type" not in kw:
+            kind = type(f.default) if has_default and f.default is not None else str
+            if kind not in (list, tuple):
+                kw["type"] = kind
         parser.add_argument(flag, dest=f.name, default=argparse.SUPPRESS, **kw)
 
 
 def given_options(cls, args) -> dict:
     """``{name: value}`` of the :func:`option` fields of ``cls`` given on the command line."""
-    return {f.name: getattr(args, f.name) for f in dataclasses.fields(cls)
-            if "help" in f.metadata and hasattr(args, f.name)}
+    out = {}
+    for f in cli_fields(cls):
+        if hasattr(args, f.name):
+            value, conv = getattr(args, f.name), f.metadata[_KEY]["from_cli"]
+            out[f.name] = conv(value) if conv is not None and value is not None else value
+    return out
 
 
 def options_from_args(cls, args, **overrides):

@@ -28,7 +28,7 @@ import pytest
 from numpy.testing import assert_allclose
 
 from orchestrator.study import tune_baselines as tb
-from orchestrator.study.common import parallel_map
+from orchestrator.study.executor import Executor
 
 from .conftest import assert_rounds_to, quadfmu
 
@@ -69,7 +69,8 @@ def reflown(committed, claims_fmus):
     # before a one-step tuning flight)
     jobs = [(law, sets[(law, which)], t, fd, ck) for law, which in keys
             for t, ck in ((T_END, False), (2 * T_END, False), (1e-3, True))]
-    res = parallel_map(tb.evaluate, jobs, workers=2)
+    with Executor(workers=2) as ex:  # the verbs' own executor (a two-worker LocalCluster)
+        res = ex.map(tb.evaluate, jobs)
     out = {}
     for i, k in enumerate(keys):
         out[k] = {"J": res[3 * i], "J2x": res[3 * i + 1], "check": res[3 * i + 2]["check"]}

@@ -34,7 +34,7 @@ their figures of merit), :mod:`~orchestrator.study.compare.tables` (the tables' 
 :mod:`~orchestrator.study.compare.report` and :mod:`~orchestrator.study.compare.figures`
 (what is written), :mod:`~orchestrator.study.compare.run` (:func:`compare`),
 :mod:`~orchestrator.study.compare.verb` (the CLI verb) and
-:mod:`~orchestrator.study.compare.arguments` (CLI options from a dataclass).
+:func:`~orchestrator.study.verbs.option` (CLI options from a dataclass).
 """
 
 from orchestrator.study.compare.figures import (

@@ -1,7 +1,7 @@
 """The settings of ``quadfmu compare`` and what every flight of it shares.
 
 :class:`CompareOptions` is the one source of the verb's defaults and help texts (its
-:func:`~orchestrator.study.compare.arguments.option` fields become the CLI options);
+:func:`~orchestrator.study.verbs.option` fields become the CLI options);
 :class:`Job` is one flight of the comparison.
 """
 
@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
 from orchestrator.study.common import PAPER_ASSEMBLY, Flight
-from orchestrator.study.compare.arguments import option
+from orchestrator.study.verbs import option
 
 SCENARIOS = ("nominal", "mass-20")
 #: start of the "steady" RMS columns, s (after the climb to the circle's start)

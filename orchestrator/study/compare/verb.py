@@ -6,19 +6,18 @@ CompareOptions` (defaults and help texts from there).
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from orchestrator.study.common import log
-from orchestrator.study.compare.arguments import add_options, options_from_args
 from orchestrator.study.compare.options import CompareOptions
+from orchestrator.study.verbs import add_options, options_from_args
 
 
 def _cmd(args) -> int:
     from orchestrator.study.compare.run import compare
     from orchestrator.study.verbs import RESULTS, new_out_dir
 
-    out = Path(args.out) if args.out else new_out_dir(RESULTS, "compare")
+    out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "compare")
     try:
         opts = options_from_args(CompareOptions, args, out=str(out))
     except ValueError as e:
@@ -38,7 +37,6 @@ def register(subparsers) -> None:
         "compare",
         help="the paper's comparison: Table 2, Figs. 3, 5-7 (all controllers, same scenario)",
         description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_options(p, CompareOptions)
     p.set_defaults(func=_cmd)

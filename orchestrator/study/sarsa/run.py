@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write_json
-from orchestrator.study.common import REPO, default_workers, log
-from orchestrator.study.executor import Executor
+from orchestrator.study.common import REPO, log
+from orchestrator.study.executor import Executor, default_workers
 from orchestrator.study.sarsa.flight import (
     AgentJob,
     FlightEnv,

@@ -3,7 +3,7 @@
 The flights (:data:`TUNING_FLIGHT`, :data:`CHECK_FLIGHT`), the searched knobs
 (:data:`KNOBS`), the hand-picked starting gains (:data:`PLACEHOLDERS`) and
 :class:`TuneOptions`, the one source of the verb's defaults and help texts (its
-:func:`~orchestrator.study.compare.arguments.option` fields become the CLI options).
+:func:`~orchestrator.study.verbs.option` fields become the CLI options).
 :mod:`orchestrator.study.tune_baselines` describes the procedure.
 """
 
@@ -12,7 +12,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from orchestrator.study.common import REPO
-from orchestrator.study.compare.arguments import option
+from orchestrator.study.verbs import option
 
 #: the committed gains file (read by the baseline laws)
 GAINS_FILE = REPO / "src" / "controller_fmu" / "data" / "baseline_gains.json"

@@ -6,19 +6,18 @@ TuneOptions` (defaults and help texts from there).
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from orchestrator.study.common import log
-from orchestrator.study.compare.arguments import add_options, options_from_args
 from orchestrator.study.tune_baselines.options import TuneOptions
+from orchestrator.study.verbs import add_options, options_from_args
 
 
 def _cmd(args) -> int:
     from orchestrator.study.tune_baselines.procedure import tune
     from orchestrator.study.verbs import RESULTS, new_out_dir
 
-    out = Path(args.out) if args.out else new_out_dir(RESULTS, "tune-baselines")
+    out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "tune-baselines")
     try:
         opts = options_from_args(TuneOptions, args, out=str(out))
     except ValueError as e:
@@ -37,7 +36,6 @@ def register(subparsers) -> None:
         "tune-baselines",
         help="tune the position baselines (PID, BS, SMC) on the spiral tuning flight",
         description=__doc__.split("\n\n")[0],
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
     )
     add_options(p, TuneOptions)
     p.set_defaults(func=_cmd)
