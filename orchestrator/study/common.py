@@ -19,6 +19,11 @@ from pathlib import Path
 from orchestrator.fmubuild.catalogue import ATTITUDE_FMUS, POSITION_FMUS
 
 REPO = Path(__file__).resolve().parents[2]
+
+#: the paper's attitude measurement noise (Fig. 7: variance 2.5e-5 rad², std 0.005 rad),
+#: the one source of the noisy case of every study; the plant's own ``noise_std`` default
+#: is 0 (noise off, the nominal scenario)
+PAPER_NOISE_STD = 0.005
 ASSEMBLIES = REPO / "assemblies"
 PAPER_ASSEMBLY = ASSEMBLIES / "paper.toml"
 FMU_DIR = REPO / "fmus"

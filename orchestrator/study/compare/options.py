@@ -11,7 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
-from orchestrator.study.common import PAPER_ASSEMBLY, Flight
+from orchestrator.study.common import PAPER_ASSEMBLY, PAPER_NOISE_STD, Flight
 from orchestrator.study.verbs import option
 
 SCENARIOS = ("nominal", "mass-20")
@@ -91,7 +91,8 @@ class CompareOptions:
     scenario: str = option("nominal", choices=SCENARIOS,
                            help="mass-20: controllers believe m_nom = 1.2 kg, plant 1.5 kg")
     m_nom_believed: float = 1.2
-    noise_std: float = option(0.005, help="attitude measurement noise std of --noise, rad")
+    noise_std: float = option(PAPER_NOISE_STD,
+                              help="attitude measurement noise std of --noise, rad")
     t_end: float | None = option(None, type=float, help="end time, s (default: 100)")
     settle_frac: float = 0.02
     settle_floor: float = SETTLE_FLOOR

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, REPO
+from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, PAPER_NOISE_STD, REPO
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.metrics import DEFAULT_ROLES, Roles
 from orchestrator.study.verbs import option
@@ -22,7 +22,6 @@ from orchestrator.study.verbs import option
 #: the paper's Table 1 inertias Jx, Jy, Jz (kg m^2); G should approach diag(1/J)
 PAPER_J = (1.745e-2, 1.745e-2, 3.175e-2)
 #: std of the measured-attitude noise of the paper's Fig. 7 (variance 2.5e-5 rad^2)
-PAPER_NOISE_STD = 0.005
 
 DEFAULTS_RELATIVE = Path("src") / "controller_fmu" / "data" / "mfismc_defaults.json"
 DEFAULTS_FILE = REPO / DEFAULTS_RELATIVE

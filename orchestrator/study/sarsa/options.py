@@ -12,9 +12,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from orchestrator.study.common import PAPER_ASSEMBLY, REPO
+from orchestrator.study.common import PAPER_ASSEMBLY, PAPER_NOISE_STD, REPO
 from orchestrator.study.executor import ExecutorOptions
-from orchestrator.study.identify.options import PAPER_NOISE_STD
 from orchestrator.study.verbs import option
 
 #: channels: (angle, rate) error names; the learner of channel l tunes k1_l and tau_l
