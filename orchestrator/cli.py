@@ -68,15 +68,77 @@ def _prepare_simulation(args):
     return checked, report.metrics_plan(checked)
 
 
-def _run_simulation(checked):
-    """Run; returns (record, outcome or None, SimulationError or None)."""
-    from orchestrator.cosim import master
+#: Bytes of record that ``simulate`` holds for its metrics and figures; a longer run's
+#: report is computed on every n-th row (said in report.md); result.csv holds every row.
+REPORT_BUDGET = 96 * 2**20
 
+_FIGURES = ("signals.png", "path3d.png", "position_errors.png", "euler_angles.png",
+            "attitude_errors.png", "actuation.png")
+
+_SIGNAL_NAMES = {2: "SIGINT", 15: "SIGTERM"}
+
+
+class _Tee:
+    """The sink of a ``simulate`` run: every chunk to result.csv, every n-th row kept
+    for the report."""
+
+    def __init__(self, stream, every: int):
+        self.stream = stream
+        self.every = every
+        self.kept: list = []
+        self.rows = 0
+
+    def __call__(self, chunk) -> None:
+        self.stream.write(chunk)
+        first = (-self.rows) % self.every
+        self.kept.append(chunk[first::self.every].copy() if self.every > 1 else chunk)
+        self.rows += len(chunk)
+
+    def record(self, dtype):
+        """The rows kept, as one structured array."""
+        import numpy as np
+
+        if not self.kept:
+            return np.empty(0, dtype=dtype)
+        widest = max((c.dtype for c in self.kept), key=lambda d: d.itemsize)
+        return np.concatenate([c.astype(widest) for c in self.kept])
+
+
+def _check_out(out: Path) -> str | None:
+    """Why ``--out`` cannot hold the run's files (None: it can); creates the folder."""
+    import tempfile
+
+    for parent in (out, *out.parents):
+        if parent.exists() and not parent.is_dir():
+            what = "is" if parent == out else f"lies under {parent}, which is"
+            return f"--out {out}: {what} a file, not a folder; --out must be a writable folder"
     try:
-        outcome = master.execute(checked, progress=True)
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as e:
+        return (f"--out {out}: cannot write there ({e.strerror or e}); --out must be a "
+                "writable folder")
+    return None
+
+
+def _run_simulation(checked, out: Path, flag, tees: list):
+    """Run, streaming result.csv; returns (record for the report, every, rows written,
+    outcome or None, SimulationError or None)."""
+    from orchestrator.cosim import master, record
+
+    every = max(1, -(-master.record_bytes(checked) // REPORT_BUDGET))
+    stream = record.CSVStream(out / "result.csv", master.record_dtype(checked).names)
+    tee = _Tee(stream, every)
+    tees.append(tee)
+    try:
+        outcome = master.execute(checked, progress=True, stop=flag, sink=tee, keep=False)
+        failed = None
     except master.SimulationError as e:
-        return e.result, None, e
-    return outcome.record, outcome, None
+        outcome, failed = None, e
+    finally:
+        stream.close()
+    return tee.record(master.record_dtype(checked)), every, tee.rows, outcome, failed
 
 
 def _run_info(args, checked, wall, outcome, failed) -> dict:
@@ -91,8 +153,31 @@ def _run_info(args, checked, wall, outcome, failed) -> dict:
 
 
 def cmd_simulate(args) -> int:
+    """``quadfmu simulate``; SIGINT and SIGTERM stop the run at the next step."""
+    from orchestrator.cosim import master
+
+    flag = master.StopFlag()
+    tees: list = []
+
+    def second(signum):
+        for tee in tees:
+            tee.stream.close()
+        print(f"quadfmu: {_SIGNAL_NAMES.get(signum, signum)} again: stopped at once",
+              file=sys.stderr)
+
+    with master.stop_on_signals(flag, on_second=second):
+        return _simulate(args, flag, tees)
+
+
+def _interrupted(flag, at) -> int:
+    name = _SIGNAL_NAMES.get(flag.signal, flag.signal)
+    print(f"quadfmu: interrupted ({name}) at t = {at!r} s", file=sys.stderr)
+    return 128 + flag.signal
+
+
+def _simulate(args, flag, tees) -> int:
     from orchestrator.cosim import assembly as asm
-    from orchestrator.cosim import record
+    from orchestrator.cosim import master
     from orchestrator.study import report
 
     try:
@@ -100,25 +185,45 @@ def cmd_simulate(args) -> int:
     except (ValueError, OSError, asm.AssemblyError) as e:
         return usage_error(str(e))
     out = Path(args.out) if args.out else new_out_dir(REPO / "results", "simulate")
-    out.mkdir(parents=True, exist_ok=True)
+    problem = _check_out(out)
+    if problem:
+        return usage_error(problem)
+    try:
+        master.check_record_fits(checked, out, keep=False)
+    except asm.AssemblyError as e:
+        return usage_error(str(e))
+    if flag.signal:
+        return _interrupted(flag, checked.t_start)
+    for name in _FIGURES:  # an earlier run's figures must not stay beside this one
+        (out / name).unlink(missing_ok=True)
     for group, reason in plan.left_out:
         print(f"quadfmu: note: metric {group} left out: {reason}", file=sys.stderr)
     t0 = time.perf_counter()
-    rec, outcome, failed = _run_simulation(checked)
+    rec, every, rows, outcome, failed = _run_simulation(checked, out, flag, tees)
     wall = time.perf_counter() - t0
-    record.write_csv(rec, out / "result.csv")
     info = _run_info(args, checked, wall, outcome, failed)
+    info["n_rows_written"] = rows
+    if every > 1:
+        info["report_every_nth_row"] = every
+    interrupted = outcome is not None and outcome.interrupted
+    if interrupted:
+        name = _SIGNAL_NAMES.get(outcome.interrupted, outcome.interrupted)
+        info["interrupted"] = f"{name} at t = {outcome.ended_at!r} s"
     report.simulate_report(rec, out, info, plan=plan)
-    print(f"wrote {out}/result.csv, metrics.json, report.md ({len(rec)} rows, {wall:.1f} s)")
+    print(f"wrote {out}/result.csv, metrics.json, report.md ({rows} rows, {wall:.1f} s)")
     if info.get("warnings"):
         print(f"quadfmu: {info['warnings']} fmi2Warning(s) during the run (see report.md)",
               file=sys.stderr)
+    if interrupted:
+        return _interrupted(flag, outcome.ended_at)
     if info.get("ended_by"):
         print(f"quadfmu: notice: component {outcome.ended_by!r} ended the simulation at "
               f"t = {outcome.ended_at!r} s; the record stops there", file=sys.stderr)
     if failed:
         print(f"quadfmu: simulation failed: {failed}", file=sys.stderr)
         return 1
+    if flag.signal:  # after the last step: the run itself is complete
+        return _interrupted(flag, checked.t_end)
     m = json.loads((out / "metrics.json").read_text())
     if "rms_ex" in m:
         print(f"RMS e_x {m['rms_ex']:.5f}  e_y {m['rms_ey']:.5f}  e_z {m['rms_ez']:.5f} m")

@@ -54,9 +54,12 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
+import signal
 import sys
-from collections.abc import Mapping, Sequence
-from contextlib import ExitStack
+import threading
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -64,32 +67,97 @@ from typing import NamedTuple
 import numpy as np
 from fmpy.fmi2 import fmi2Real, fmi2ValueReference
 
-from orchestrator.cosim.assembly import Assembly, CheckedAssembly, check_assembly
+from orchestrator.cosim.assembly import Assembly, AssemblyError, CheckedAssembly, check_assembly
 from orchestrator.cosim.fmu import (
     LOG_SEQ,
     FMUError,
     FMUInstance,
     StatusWarning,
     format_failure,
+    remove_extracted,
 )
 from orchestrator.cosim.graph import PortOp
 from orchestrator.cosim.load import load_assembly
-from orchestrator.cosim.record import shift_interval_columns
 
 __all__ = [
+    "CHUNK_ROWS",
     "Outcome",
     "RunOptions",
     "SimulationError",
+    "StopFlag",
+    "check_record_fits",
+    "csv_bytes",
     "execute",
     "prepare",
+    "record_bytes",
     "record_dtype",
     "run",
     "simulate",
+    "stop_on_signals",
 ]
 
 _WARNING, _DISCARD = 1, 2
 
-_PROGRESS_BLOCK = 1000
+#: Rows per chunk of the record: the step loop fills a preallocated buffer of this many
+#: rows (plus one carried over), which is handed to the sink when full.
+CHUNK_ROWS = 4096
+
+
+class StopFlag:
+    """Asks a running :func:`execute` to stop at the next communication point.
+
+    The step loop reads :attr:`signal` once per step; anything that sets it to a
+    non-zero number (a signal handler, :func:`stop_on_signals`, another thread) makes
+    the run stop cleanly before the next step, with the rows reached
+    (:attr:`Outcome.interrupted`).
+    """
+
+    __slots__ = ("signal",)
+
+    def __init__(self) -> None:
+        self.signal = 0
+
+    def __bool__(self) -> bool:
+        return bool(self.signal)
+
+
+@contextmanager
+def stop_on_signals(flag: StopFlag, signals=(signal.SIGINT, signal.SIGTERM),
+                    on_second: Callable[[int], None] | None = None):
+    """Install handlers that set ``flag`` on the first SIGINT or SIGTERM (a host's choice;
+    no library call installs any).
+
+    A Python signal handler runs in the main thread between bytecodes, so a signal that
+    arrives while an FMU callback runs is seen after that call returns: no exception is
+    raised inside an FMU (which pythonfmu would turn into fmi2Fatal). A second signal ends
+    the process at once: ``on_second(signum)`` (e.g. finish a file), the extracted FMUs
+    are removed, and ``os._exit(128 + signum)``, with no traceback. Outside the main
+    thread nothing is installed. The previous handlers are restored on exit.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield flag
+        return
+
+    def handler(signum, _frame):
+        if flag.signal:
+            try:
+                if on_second is not None:
+                    on_second(signum)
+                remove_extracted()
+            finally:
+                os._exit(128 + signum)
+        flag.signal = signum
+
+    previous = {s: signal.signal(s, handler) for s in signals}
+    try:
+        yield flag
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+
+
+class _Interrupted(Exception):
+    """The stop flag was seen at a step boundary (row ``k`` taken)."""
 
 
 class SimulationError(RuntimeError):
@@ -264,6 +332,11 @@ class Outcome:
         The communication point from which that component refused to step.
     reason : str
         That component's logged messages.
+    interrupted : int
+        The signal number (or other non-zero value) of the :class:`StopFlag` that stopped
+        the run at ``ended_at``; 0 when it was not interrupted.
+    rows : int
+        The number of rows recorded (also when the record went to a sink only).
     """
 
     record: np.ndarray
@@ -271,6 +344,8 @@ class Outcome:
     ended_by: str | None = None
     ended_at: float | None = None
     reason: str = ""
+    interrupted: int = 0
+    rows: int = 0
 
 
 class _Failure(Exception):
@@ -333,10 +408,17 @@ class _Layout:
         self.interval_cols = np.array(
             [1 + j for j, c in enumerate(real) if checked.is_interval(*c)], dtype=np.intp
         )
-        self.rec = np.empty((checked.n_steps + 1, 1 + len(real)), dtype=np.float64)
+        self.block = min(CHUNK_ROWS, checked.n_steps)
+        # rows base ... base + block (one carried over: its interval values come later)
+        self.rec = np.empty((self.block + 1, 1 + len(real)), dtype=np.float64)
+        self.base = 0
         self.typed_rows: list | None = [] if typed else None
         self.real_columns = tuple(f"{c}.{o}" for c, o in real)
         self.typed_columns = tuple(f"{c}.{o}" for c, o in typed)
+        self.sink: Callable[[np.ndarray], None] | None = None
+        self.keep = True
+        self.chunks: list[np.ndarray] = []
+        self.emitted = 0
 
     def output_array(self, name: str):
         """A ctypes view of the component's slice of the shared output buffer."""
@@ -347,7 +429,7 @@ class _Layout:
 
     def take_row(self, k: int) -> None:
         """Row k of the record from the current values (outside the hot loop)."""
-        self.values.take(self.rec_index, None, self.rec[k, 1:], "clip")
+        self.values.take(self.rec_index, None, self.rec[k - self.base, 1:], "clip")
         if self.typed_rows is not None:
             self.take_typed_row()
 
@@ -356,20 +438,61 @@ class _Layout:
         values = self.typed_values
         self.typed_rows.append([values[j] for j in self.typed_rec_index])
 
-    def result(self, rows: int, copy: bool) -> np.ndarray:
-        """Finish rows 0 ... rows-1 (time column, interval shift) as a structured array."""
-        checked = self.checked
-        rec = self.rec[:rows]
-        if copy or self.typed_rows is not None:
-            rec = rec.copy()
-        rec[:, 0] = checked.t_start + np.arange(rows, dtype=np.float64) * checked.step
-        shift_interval_columns(rec, self.interval_cols)
-        if self.typed_rows is None:
-            return rec.view(self.dtype).reshape(rows)
-        return self._typed_result(rec, rows)
+    def flush(self, rows: int) -> None:
+        """Hand rows base ... rows-2 to the sink (their interval values are known) and
+        carry row rows-1 over to the start of the buffer."""
+        fill = rows - self.base
+        if fill < 2:
+            return
+        self._emit(fill - 1, last=False)
+        self.rec[0] = self.rec[fill - 1]
+        if self.typed_rows is not None:
+            del self.typed_rows[:fill - 1]
+        self.base = rows - 1
 
-    def _typed_result(self, rec: np.ndarray, rows: int) -> np.ndarray:
-        typed = self.typed_rows[:rows]
+    def finish(self, rows: int) -> None:
+        """Hand the rows left (up to rows-1; the last row's interval columns NaN)."""
+        fill = rows - self.base
+        if fill > 0:
+            self._emit(fill, last=True)
+            self.base = rows
+            if self.typed_rows is not None:
+                self.typed_rows.clear()
+
+    def _emit(self, n: int, last: bool) -> None:
+        checked = self.checked
+        rec = self.rec[:n].copy()
+        rec[:, 0] = checked.t_start + np.arange(self.base, self.base + n,
+                                                dtype=np.float64) * checked.step
+        ic = self.interval_cols
+        if len(ic):
+            rec[:n - 1, ic] = self.rec[1:n, ic]
+            rec[n - 1, ic] = np.nan if last else self.rec[n, ic]
+        if self.typed_rows is None:
+            chunk = rec.view(self.dtype).reshape(n)
+        else:
+            chunk = self._typed_chunk(rec, self.typed_rows[:n])
+        self.emitted += n
+        if self.sink is not None:
+            self.sink(chunk)
+        if self.keep:
+            self.chunks.append(chunk)
+
+    def result(self) -> np.ndarray:
+        """The rows handed so far, as one structured array (empty when not kept)."""
+        if not self.keep or not self.chunks:
+            return np.empty(0, dtype=self.dtype)
+        if len(self.chunks) == 1:
+            return self.chunks[0]
+        if self.typed_rows is not None:
+            width = max(max((c.dtype[n].itemsize // 4 for n in self.typed_columns
+                             if c.dtype[n].kind == "U"), default=1) for c in self.chunks)
+            dtype = record_dtype(self.checked, width)
+            return np.concatenate([c.astype(dtype) for c in self.chunks])
+        return np.concatenate(self.chunks)
+
+    def _typed_chunk(self, rec: np.ndarray, typed: list) -> np.ndarray:
+        rows = len(rec)
         strings = [len(v) for row in typed for v in row if isinstance(v, str)]
         dtype = record_dtype(self.checked, max(strings, default=1))
         out = np.empty(rows, dtype=dtype)
@@ -545,7 +668,75 @@ def simulate(checked: CheckedAssembly, progress: bool = False) -> np.ndarray:
     return execute(checked, progress).record
 
 
-def execute(checked: CheckedAssembly, progress: bool = False) -> Outcome:
+def record_bytes(checked: CheckedAssembly) -> int:
+    """Bytes of a run's record held in memory (float64 and int32 columns; strings count
+    8 bytes)."""
+    width = sum(8 if checked.type_of(*c) not in ("Integer", "Enumeration", "Boolean")
+                else 4 for c in checked.columns) + 8
+    return width * (checked.n_steps + 1)
+
+
+def csv_bytes(checked: CheckedAssembly) -> int:
+    """An upper estimate of ``result.csv``'s size: 25 bytes a value (``%.17g`` and a
+    comma), plus the header."""
+    header = sum(len(f"{c}.{o}") + 1 for c, o in checked.columns) + 5
+    return header + 25 * (len(checked.columns) + 1) * (checked.n_steps + 1)
+
+
+def _available_memory() -> int | None:
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (AttributeError, ValueError, OSError):
+        return None
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.3g} GiB"
+
+
+def check_record_fits(checked: CheckedAssembly, folder: str | os.PathLike | None = None,
+                      keep: bool = True) -> None:
+    """Refuse, before anything is instantiated, a run whose record would not fit.
+
+    Parameters
+    ----------
+    checked : CheckedAssembly
+    folder : str or PathLike, optional
+        Where ``result.csv`` is streamed: its estimate (:func:`csv_bytes`) must fit on
+        that file system's free space.
+    keep : bool
+        Whether the whole record is kept in memory (:func:`record_bytes` must fit in the
+        memory available).
+
+    Raises
+    ------
+    AssemblyError
+        With the estimate, the room there is and the rule.
+    """
+    rows, cols = checked.n_steps + 1, len(checked.columns) + 1
+    span = f"{checked.t_end - checked.t_start!r} s at step {checked.step!r} s"
+    if folder is not None:
+        need = csv_bytes(checked)
+        free = shutil.disk_usage(folder).free
+        if need > free:
+            raise AssemblyError(
+                f"the run ({span}: {rows} rows x {cols} columns) would write about "
+                f"{_gib(need)} of result.csv, more than the {_gib(free)} free on {folder}; "
+                "a run's record must fit on its output folder: shorten t_end, record fewer "
+                "signals or write elsewhere")
+    if keep:
+        need = record_bytes(checked)
+        avail = _available_memory()
+        if avail is not None and need > avail:
+            raise AssemblyError(
+                f"the run ({span}: {rows} rows x {cols} columns) would hold a record of "
+                f"{_gib(need)} in memory, more than the {_gib(avail)} available; the "
+                "in-memory record must fit in memory: stream it (execute(..., sink=..., "
+                "keep=False); quadfmu simulate does), shorten t_end or record fewer signals")
+
+
+def execute(checked: CheckedAssembly, progress: bool = False, stop: StopFlag | None = None,
+            sink: Callable[[np.ndarray], None] | None = None, keep: bool = True) -> Outcome:
     """Run a checked assembly (see the module docstring for the timing).
 
     Parameters
@@ -554,17 +745,36 @@ def execute(checked: CheckedAssembly, progress: bool = False) -> Outcome:
         From :func:`orchestrator.cosim.assembly.check_assembly` or :func:`prepare`.
     progress : bool
         Show a tqdm bar on stderr.
+    stop : StopFlag, optional
+        Read once per step: once set, the run stops at the next communication point with
+        the rows reached (:attr:`Outcome.interrupted`). No signal handler is installed
+        here (see :func:`stop_on_signals`).
+    sink : callable, optional
+        Called with each chunk of the record (a structured array of consecutive rows,
+        at most :data:`CHUNK_ROWS`; the interval columns already shifted) as it fills,
+        and with the last rows at the end, on every path (failures included).
+    keep : bool
+        Keep the whole record in memory (:attr:`Outcome.record`); False: the record
+        goes to ``sink`` only and ``Outcome.record`` is empty. With ``keep`` a record
+        larger than the memory available is refused (:func:`check_record_fits`).
 
     Returns
     -------
     Outcome
-        The record, the warnings, and whether an FMU ended the simulation itself.
+        The record, the warnings, whether an FMU ended the simulation itself or the run
+        was interrupted.
 
     Raises
     ------
     SimulationError
+    AssemblyError
+        With ``keep``, when the record would not fit in memory (before instantiation).
     """
+    if keep:
+        check_record_fits(checked, None, keep=True)
     layout = _Layout(checked)
+    layout.sink, layout.keep = sink, keep
+    stop = stop if stop is not None else StopFlag()
     where = _Where(checked.t_start)
     instances: dict[str, FMUInstance] = {}
     try:
@@ -574,17 +784,21 @@ def execute(checked: CheckedAssembly, progress: bool = False) -> Outcome:
                 instances[comp.name] = stack.enter_context(_instance(comp.name, checked, layout))
             _initialise(checked, layout, instances, where)
             where.component, where.call = None, "step"
-            ended = _step_all(checked, layout, instances, where, progress)
+            ended = _step_all(checked, layout, instances, where, progress, stop)
+            layout.finish(where.rows)
     except FMUError as exc:
         raise _simulation_error(layout, where.rows, exc, checked.t_start) from exc
     except Exception as exc:
         raise _python_failure(layout, where, checked, exc) from exc
     warnings = tuple(w for inst in instances.values() for w in inst.warnings)
-    record = layout.result(where.rows, copy=False)
+    record = layout.result()
+    rows = layout.emitted
     if ended is None:
-        return Outcome(record, warnings)
+        return Outcome(record, warnings, rows=rows)
     name, time = ended
-    return Outcome(record, warnings, name, time, instances[name].reason())
+    if not name:
+        return Outcome(record, warnings, None, time, "", interrupted=stop.signal, rows=rows)
+    return Outcome(record, warnings, name, time, instances[name].reason(), rows=rows)
 
 
 def _instance(name: str, checked: CheckedAssembly, layout: _Layout) -> FMUInstance:
@@ -660,8 +874,9 @@ def _plans(checked: CheckedAssembly, layout: _Layout, instances: Mapping[str, FM
     return period, plans, gets
 
 
-def _step_all(checked, layout, instances, where, progress) -> tuple[str, float] | None:
-    """Step from t_0 to t_N; returns (component, time) if an FMU ended the simulation."""
+def _step_all(checked, layout, instances, where, progress, stop) -> tuple[str, float] | None:
+    """Step from t_0 to t_N; returns (component, time) if an FMU ended the simulation,
+    ("", time) if the stop flag was seen at time."""
     order = checked.order
     n_steps = checked.n_steps
     period, plans, gets = _plans(checked, layout, instances)
@@ -671,14 +886,17 @@ def _step_all(checked, layout, instances, where, progress) -> tuple[str, float] 
     statuses = _Statuses([instances[n] for n in order])
     loop = _jacobi_loop if checked.ordering == "jacobi" else _gauss_seidel_loop
     bar = _progress_bar(n_steps, progress)
-    block = _PROGRESS_BLOCK if bar is not None else max(n_steps, 1)
+    block = layout.block
     try:
         for k0 in range(0, n_steps, block):
             k1 = min(k0 + block, n_steps)
             loop(k0, k1, checked, layout, plans, gets, period, statuses, step_propagation,
-                 where)
+                 where, stop)
+            layout.flush(k1)
             if bar is not None:
                 bar.update(k1 - k0)
+    except _Interrupted:
+        return "", checked.t_start + where.k * checked.step
     except FMUError as exc:  # from a typed set or get in the loop: give it its time
         if exc.time is None:
             exc.time = checked.t_start + where.k * checked.step
@@ -722,9 +940,10 @@ class _Statuses:
 
 
 def _gauss_seidel_loop(k0, k1, checked, layout, plans, gets, period, on_status, propagate,
-                       where) -> None:
+                       where, stop) -> None:
     vtake = layout.values.take
     rec_rows = layout.rec[:, 1:]
+    base = layout.base
     rec_index = layout.rec_index
     typed_row = layout.take_typed_row if layout.typed_rows is not None else None
     t0, h = checked.t_start, checked.step
@@ -732,9 +951,11 @@ def _gauss_seidel_loop(k0, k1, checked, layout, plans, gets, period, on_status, 
     k = k0
     try:
         for k in range(k0, k1):
-            vtake(rec_index, None, rec_rows[k], "clip")
+            vtake(rec_index, None, rec_rows[k - base], "clip")
             if typed_row is not None:
                 typed_row()
+            if stop.signal:  # a step boundary: row k (values at t_k) is the last
+                raise _Interrupted
             on_status.mark = log_seq[0]
             t = t0 + k * h
             for (comp, n_in, in_vr, in_arr, in_idx, in_view, set_real, do_step, step,
@@ -758,9 +979,10 @@ def _gauss_seidel_loop(k0, k1, checked, layout, plans, gets, period, on_status, 
 
 
 def _jacobi_loop(k0, k1, checked, layout, plans, gets, period, on_status, propagate,
-                 where) -> None:
+                 where, stop) -> None:
     vtake = layout.values.take
     rec_rows = layout.rec[:, 1:]
+    base = layout.base
     rec_index = layout.rec_index
     typed_row = layout.take_typed_row if layout.typed_rows is not None else None
     t0, h = checked.t_start, checked.step
@@ -768,9 +990,11 @@ def _jacobi_loop(k0, k1, checked, layout, plans, gets, period, on_status, propag
     k = k0
     try:
         for k in range(k0, k1):
-            vtake(rec_index, None, rec_rows[k], "clip")
+            vtake(rec_index, None, rec_rows[k - base], "clip")
             if typed_row is not None:
                 typed_row()
+            if stop.signal:  # a step boundary: row k (values at t_k) is the last
+                raise _Interrupted
             on_status.mark = log_seq[0]
             t = t0 + k * h
             phase = k % period
@@ -792,6 +1016,16 @@ def _jacobi_loop(k0, k1, checked, layout, plans, gets, period, on_status, propag
         where.k, where.rows = k, k + 1
 
 
+def _finished(layout: _Layout, rows: int) -> np.ndarray:
+    """Hand the rows left to the sink (or, if the sink fails, keep them only)."""
+    try:
+        layout.finish(rows)
+    except Exception:
+        layout.sink = None
+        layout.finish(rows)
+    return layout.result()
+
+
 def _python_failure(layout: _Layout, where: _Where, checked: CheckedAssembly,
                     exc: Exception) -> SimulationError:
     in_loop = where.call == "step"
@@ -799,7 +1033,7 @@ def _python_failure(layout: _Layout, where: _Where, checked: CheckedAssembly,
     reason = f"{type(exc).__name__}: {exc}"
     message = format_failure(where.component or "master", f"master ({where.call})", None,
                              time, None, reason)
-    return SimulationError(message, layout.result(where.rows, copy=True), where.component,
+    return SimulationError(message, _finished(layout, where.rows), where.component,
                            where.call, time, None, reason)
 
 
@@ -811,7 +1045,7 @@ def _simulation_error(
                              exc.reason)
     return SimulationError(
         message,
-        layout.result(rows, copy=True),
+        _finished(layout, rows),
         component=exc.component,
         call=exc.call,
         time=time,

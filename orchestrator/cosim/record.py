@@ -30,7 +30,8 @@ import numpy as np
 
 from orchestrator.cosim.files import atomic_write_with
 
-__all__ = ["read_csv", "read_npz", "shift_interval_columns", "to_2d", "write_csv", "write_npz"]
+__all__ = ["CSVStream", "read_csv", "read_npz", "shift_interval_columns", "to_2d",
+           "write_csv", "write_npz"]
 
 _EMPTY_FIELD = re.compile(r"(?<=,)(?=,|$)|^(?=,)|^$", re.MULTILINE)
 
@@ -132,13 +133,85 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
 
 
 def _write_typed_csv(result: np.ndarray, path) -> Path:
+    data = (_header(result.dtype.names) + _typed_lines(result)).encode("utf-8")
+    return atomic_write_with(path, lambda handle: handle.write(data))
+
+
+def _header(names) -> str:
+    text = io.StringIO()
+    csv.writer(text, lineterminator="\n").writerow(names)
+    return text.getvalue()
+
+
+def _typed_lines(result: np.ndarray) -> str:
     columns = [_format_column(result[name]) for name in result.dtype.names]
     text = io.StringIO()
-    writer = csv.writer(text, lineterminator="\n")
-    writer.writerow(result.dtype.names)
-    writer.writerows(zip(*columns, strict=True))
-    data = text.getvalue().encode("utf-8")
-    return atomic_write_with(path, lambda handle: handle.write(data))
+    csv.writer(text, lineterminator="\n").writerows(zip(*columns, strict=True))
+    return text.getvalue()
+
+
+def _lines(result: np.ndarray) -> str:
+    """The CSV lines of a chunk of rows, formatted as :func:`write_csv` formats them."""
+    if not _is_float_record(result):
+        return _typed_lines(result)
+    _, values = to_2d(result)
+    if not values.size:
+        return ""
+    text = io.StringIO()
+    np.savetxt(text, values, fmt="%.17g", delimiter=",")
+    return text.getvalue().replace("nan", "")
+
+
+class CSVStream:
+    """Write a record to CSV chunk by chunk as a run goes (same format as :func:`write_csv`).
+
+    The header is written when the stream is opened; each :meth:`write` appends whole
+    lines in one write and flushes, so the file holds complete, parseable rows whenever
+    Python code runs (a signal handler too). Memory is one chunk's text.
+
+    Parameters
+    ----------
+    path : str or PathLike
+    names : sequence of str
+        The record's field names (``time`` first).
+    """
+
+    def __init__(self, path: str | os.PathLike, names):
+        for name in names:
+            if "," in name or "\n" in name or '"' in name:
+                raise ValueError(f"field name {name!r} cannot be written to this CSV")
+        self.path = Path(path)
+        self.names = tuple(names)
+        self.rows = 0
+        self._handle = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115
+        self._handle.write(",".join(self.names) + "\n")
+        self._handle.flush()
+
+    def write(self, chunk: np.ndarray) -> None:
+        """Append the rows of a structured chunk (its fields the stream's names)."""
+        if chunk.dtype.names != self.names:
+            raise ValueError(f"{self.path}: chunk fields differ from the header")
+        self._handle.write(_lines(chunk))
+        self._handle.flush()
+        self.rows += len(chunk)
+
+    __call__ = write
+
+    def close(self) -> Path:
+        """Flush, fsync and close (idempotent); the file is readable as it stands."""
+        handle = self._handle
+        if not handle.closed:
+            handle.flush()
+            os.fsync(handle.fileno())
+            handle.close()
+            os.chmod(self.path, 0o644)
+        return self.path
+
+    def __enter__(self) -> CSVStream:
+        return self
+
+    def __exit__(self, *exc_info) -> None:
+        self.close()
 
 
 def read_csv(path: str | os.PathLike) -> np.ndarray:

@@ -210,6 +210,13 @@ def _metrics(rec, plan: MetricsPlan | None, roles) -> dict:
 
 def _summary_lines(m: dict, info: dict, plan: MetricsPlan | None) -> list[str]:
     lines = []
+    if info.get("interrupted"):
+        lines += [f"**The run was interrupted** ({info['interrupted']}); the record, the "
+                  "metrics and the figures cover the part flown.", ""]
+    if info.get("report_every_nth_row"):
+        lines += [f"Metrics and figures are computed on every "
+                  f"{info['report_every_nth_row']}th row (a long run; result.csv holds "
+                  "every row).", ""]
     if info.get("failed"):
         lines += [f"**The run failed:** {info['failed']}", ""]
     if info.get("ended_by"):
@@ -251,7 +258,8 @@ def simulate_report(rec, out: Path, info: dict, roles=mt.DEFAULT_ROLES,
     groups = plan.groups if plan is not None else None
     files = simulate_figures(rec, out, roles, groups) if len(rec) > 1 else []
     lines = [f"# quadfmu simulate: {Path(str(info.get('assembly', ''))).name}", ""]
-    lines += [f"Run of {float(rec['time'][-1]) if len(rec) else 0.0:g} s, {len(rec)} rows, "
+    n_rows = info.get("n_rows_written", len(rec))
+    lines += [f"Run of {float(rec['time'][-1]) if len(rec) else 0.0:g} s, {n_rows} rows, "
               f"{len(rec.dtype.names) - 1} recorded signals; wall time "
               f"{info.get('wall_time_s', 0):.1f} s.", ""]
     lines += _summary_lines(m, info, plan)
