@@ -18,6 +18,27 @@ Usage::
      "save_at": 5, "restore": true}     # optional: save the FMU state before step 5,
                                         # run to the end, restore, rerun 5..end
 
+or, instead of that life cycle, a *script* of FMI calls made as written, as a host that
+drives the FMU wrongly would (value references as names or as numbers)::
+
+    {"fmu": "...fmu", "script": [["setupExperiment", 0.0], ["setReal", ["x", 99999], [1.0, 2.0]],
+     ["setInteger", ["m"], [3]], ["enterInitializationMode"], ["exitInitializationMode"],
+     ["getReal", ["x", 99999]], ["getInteger", ["seed"]], ["doStep", 0.0, 0.001],
+     ["getFMUstate"], ["setFMUstate"], ["deSerializeFMUstate", "not a state"],
+     ["terminate"]],
+     "keep_going": false}               # true: go on after Error or Fatal, and still
+                                        # terminate and free (a careless host)
+
+Every call of the script is made even when an earlier one returned Discard; an Error or
+Fatal ends the script unless ``keep_going``. ``returns`` (JSON) holds ``[call, values]``
+of every getter of the script (and of ``serializeFMUstate``: the byte count). The state
+calls use one slot: ``getFMUstate`` and ``deSerializeFMUstate`` fill it, ``setFMUstate``
+reads it, ``serializeFMUstate`` serialises it.
+
+``{"fmu": "...fmu", "runs": [job, job, ...]}`` makes each job, life cycle or script, on a
+fresh instance in the same process, one after the other; ``runs`` (JSON) then holds each
+run's ``failure``, ``calls``, ``messages`` and ``returns``.
+
 ``result.npz`` holds
 
 * ``y`` (rows: outputs at t0 then after every step), ``y_replay`` (after restore);
@@ -91,9 +112,13 @@ class FMU2RecordingSlave(FMU2Slave):
         self.time: float | None = None
         self.step: int | None = None
         self.worst = 0
+        self.terminated = False
+        self.returns: list[list] = []
 
     def _call(self, fname, *args):
         self.current = fname
+        if fname == "fmi2Terminate":
+            self.terminated = True
         self.counts[fname] += 1
         returns_status = self._functions[fname].restype == ctypes.c_int
         try:
@@ -173,16 +198,61 @@ def run_job(fmu: FMU2RecordingSlave, job: dict, vars_: dict, in_vr: list, out_vr
     return None
 
 
-def main(job_path: str, out_path: str) -> int:
-    job = json.loads(Path(job_path).read_text())
-    md = read_model_description(job["fmu"])
-    unzip = extract(job["fmu"])
+def run_script(fmu: FMU2RecordingSlave, job: dict, vars_: dict, log: list) -> dict | None:
+    """Make the calls of ``job["script"]`` as written; return the first failure (or None).
+
+    A failure is the first call that returned anything but OK or Warning; the script goes
+    on after Discard, and after Error or Fatal too with ``keep_going``.
+    """
+    def vrs(refs):
+        return [vars_[r].valueReference if isinstance(r, str) else int(r) for r in refs]
+
+    first = None
+    slot = None
+    for op, *args in job["script"]:
+        fmu.time = args[0] if op == "doStep" else fmu.time
+        try:
+            if op == "setupExperiment":
+                fmu.setupExperiment(startTime=float(args[0]))
+            elif op in ("setReal", "setInteger"):
+                cast = float if op == "setReal" else int
+                getattr(fmu, op)(vrs(args[0]), [cast(x) for x in args[1]])
+            elif op in ("getReal", "getInteger"):
+                fmu.returns.append([op, list(getattr(fmu, op)(vrs(args[0])))])
+            elif op == "doStep":
+                fmu.doStep(float(args[0]), float(args[1]))
+            elif op == "getFMUstate":
+                slot = fmu.getFMUstate()
+            elif op == "setFMUstate":
+                fmu.setFMUstate(slot)
+            elif op == "serializeFMUstate":
+                fmu.returns.append([op, len(fmu.serializeFMUstate(slot))])
+            elif op == "deSerializeFMUstate":
+                slot = fmu.deSerializeFMUstate(args[0].encode())
+            elif op in ("enterInitializationMode", "exitInitializationMode", "terminate"):
+                getattr(fmu, op)()
+            else:
+                raise ValueError(f"unknown script call {op!r}")
+        except FMICallException as e:
+            log.append(f"driver: {e}")
+            first = first or {"call": e.function, "status": status_name(e.status),
+                              "time": fmu.time, "step": None}
+            if e.status >= ERROR and not job.get("keep_going"):
+                break
+        except Exception as e:
+            log.append(f"driver: {type(e).__name__}: {e}")
+            return first or {"call": fmu.current, "status": "exception", "time": fmu.time,
+                             "step": None, "error": f"{type(e).__name__}: {e}"}
+    return first
+
+
+def one_run(job: dict, md, unzip: str, log: list) -> dict:
+    """Instantiate, run ``job`` (life cycle or script), release; the run's record."""
     vars_ = {v.name: v for v in md.modelVariables}
     outputs = job.get("outputs") or [v.name for v in md.modelVariables if v.causality == "output"]
     out_vr = [vars_[n].valueReference for n in outputs]
     in_vr = [vars_[n].valueReference for n in job.get("input_names", [])]
     t0 = float(job.get("t0", 0.0))
-    log: list = []
 
     fmu = FMU2RecordingSlave(guid=md.guid, unzipDirectory=unzip,
                          modelIdentifier=md.coSimulation.modelIdentifier,
@@ -205,11 +275,15 @@ def main(job_path: str, out_path: str) -> int:
         instantiated = False
     else:
         instantiated = True
-        failure = run_job(fmu, job, vars_, in_vr, out_vr, y, y_replay, log)
-    # release as FMI 2.0 allows after the worst status seen
+        if "script" in job:
+            failure = run_script(fmu, job, vars_, log)
+        else:
+            failure = run_job(fmu, job, vars_, in_vr, out_vr, y, y_replay, log)
+    # release as FMI 2.0 allows after the worst status seen (a careless host: always)
     fmu.time, fmu.step = None, None
-    if instantiated and fmu.worst < FATAL:
-        if fmu.worst < ERROR:
+    careless = bool(job.get("keep_going"))
+    if instantiated and (fmu.worst < FATAL or careless):
+        if (fmu.worst < ERROR or careless) and not fmu.terminated:
             try:
                 fmu.terminate()
             except FMICallException as e:
@@ -217,17 +291,35 @@ def main(job_path: str, out_path: str) -> int:
         fmu.freeInstance()
     elif instantiated:
         log.append("driver: fmi2Fatal: the instance is left alone")
+    return {"fmu": fmu, "failure": failure, "y": y, "y_replay": y_replay,
+            "outputs": outputs, "instantiated": instantiated, "callbacks": callbacks}
+
+
+def main(job_path: str, out_path: str) -> int:
+    job = json.loads(Path(job_path).read_text())
+    md = read_model_description(job["fmu"])
+    unzip = extract(job["fmu"])
+    log: list = []
+    records = [one_run(dict(job, **r), md, unzip, log) for r in job.get("runs", [{}])]
+    last = records[-1]
+    fmu, failure, y, y_replay, outputs = (last[k] for k in ("fmu", "failure", "y",
+                                                            "y_replay", "outputs"))
+    instantiated = all(r["instantiated"] for r in records)
+    worst = max(r["fmu"].worst for r in records)
+    runs = [{"failure": r["failure"], "calls": r["fmu"].calls, "messages": r["fmu"].messages,
+             "returns": r["fmu"].returns} for r in records]
     # every bundled package must come from this FMU's resources
     res = (Path(unzip) / "resources").resolve()
     origins = {p: getattr(sys.modules.get(p), "__file__", None) for p in BUNDLED}
     foreign = {p: f for p, f in origins.items() if f and res not in Path(f).resolve().parents}
-    ok = failure is None and fmu.worst <= 1
+    ok = all(r["failure"] is None for r in records) and worst <= 1
     np.savez(out_path, y=np.asarray(y, dtype=float), y_replay=np.asarray(y_replay, dtype=float),
              status=0 if ok else 1, failure=json.dumps(failure), calls=json.dumps(fmu.calls),
              counts=json.dumps(dict(fmu.counts)), messages=json.dumps(fmu.messages),
+             returns=json.dumps(fmu.returns), runs=json.dumps(runs),
              log=np.asarray(log, dtype=object), outputs=np.asarray(outputs),
              foreign=json.dumps(foreign))
-    if not instantiated or fmu.worst < FATAL:
+    if not instantiated or worst < FATAL:
         release_pythonfmu(Path(unzip) / "binaries")
         shutil.rmtree(unzip, ignore_errors=True)
     return 0
