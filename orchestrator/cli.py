@@ -49,7 +49,15 @@ def cmd_info(args) -> int:
         path = FMU_DIR / f"{args.fmu}.fmu"
     if not path.exists():
         return usage_error(f"no FMU at {args.fmu} (nor in {FMU_DIR})")
-    print(describe(path))
+    if not path.is_file():
+        return usage_error(f"{path}: a folder, not an .fmu file")
+    from orchestrator.cosim.fmu import FMUFormatError
+
+    try:
+        text = describe(path)
+    except (FMUFormatError, OSError) as e:
+        return usage_error(str(e))
+    print(text)
     return 0
 
 
@@ -62,7 +70,10 @@ def _prepare_simulation(args):
 
     a = load_assembly(args.assembly, check=False)
     a = apply_swaps(a, args.position, args.attitude)
-    options = master.RunOptions(params=parse_sets(args.set), t_end=args.t_end, dt=args.dt,
+    sets = parse_sets(args.set)
+    if sets:
+        a = a.with_parameters(sets, origin="--set")
+    options = master.RunOptions(t_end=args.t_end, dt=args.dt,
                                 ordering=args.ordering, fmu_dir=args.fmu_dir)
     checked = master.prepare(a, options)
     return checked, report.metrics_plan(checked)

@@ -171,6 +171,12 @@ class Component:
         False: no output depends directly on an input, whatever the FMU's
         ``ModelStructure`` says (for FMUs that omit their dependencies but have none,
         such as pythonfmu's); True (default): as the FMU declares.
+    arrays : Mapping[str, tuple[str, ...]]
+        For each start value given as a list: its name and the element names it gave
+        (checked against the FMU's array: every element, in its shape).
+    origins : Mapping[str, str]
+        Where a start value came from (``"--set"``), for the messages. Neither ``arrays``
+        nor ``origins`` takes part in equality (written files hold element names).
     """
 
     name: str
@@ -180,10 +186,13 @@ class Component:
     parameters: Mapping[str, ParamValue] = field(default_factory=_frozen_map)
     description: str = ""
     feedthrough: bool = True
+    arrays: Mapping[str, tuple[str, ...]] = field(default_factory=_frozen_map, compare=False)
+    origins: Mapping[str, str] = field(default_factory=_frozen_map, compare=False)
 
     def __post_init__(self):
-        if not isinstance(self.parameters, MappingProxyType):
-            object.__setattr__(self, "parameters", _frozen_map(self.parameters))
+        for key in ("parameters", "arrays", "origins"):
+            if not isinstance(getattr(self, key), MappingProxyType):
+                object.__setattr__(self, key, _frozen_map(getattr(self, key)))
 
 
 @dataclass(frozen=True)
@@ -318,7 +327,7 @@ class Assembly:
         comps = tuple(new if c.name == new.name else c for c in self.components)
         return dataclasses.replace(self, components=comps)
 
-    def with_parameters(self, values: Mapping[str, object]) -> Assembly:
+    def with_parameters(self, values: Mapping[str, object], origin: str = "") -> Assembly:
         """Override parameters, keyed ``"component.parameter"``.
 
         Parameters
@@ -327,27 +336,39 @@ class Assembly:
             E.g. ``{"plant.m": 1.2, "attitude.G": [[...], ...]}``; lists expand to FMI
             array names as in the file format. Names are checked against the model
             description by :func:`check_assembly`.
+        origin : str
+            Where the values come from (``"--set"``), named in refusals.
 
         Returns
         -------
         Assembly
         """
         per_comp: dict[str, dict[str, ParamValue]] = {}
+        arrays: dict[str, dict[str, tuple[str, ...]]] = {}
+        label = f"{origin} " if origin else "override "
         for key, value in values.items():
             comp_name, sep, param = str(key).partition(".")
             if not sep or not param:
                 raise AssemblyError(
-                    f"parameter override {key!r}: expected 'component.parameter'"
+                    f"{label}{key!r}: expected 'component.parameter'"
                 )
             self.component(comp_name)
-            per_comp.setdefault(comp_name, {}).update(
-                _expand_parameter(param, value, f"override {key!r}")
-            )
+            expanded = _expand_parameter(param, value, f"{label}{key!r}")
+            per_comp.setdefault(comp_name, {}).update(expanded)
+            if isinstance(value, list | tuple):
+                arrays.setdefault(comp_name, {})[param] = tuple(expanded)
         result = self
         for comp_name, params in per_comp.items():
             comp = result.component(comp_name)
             merged = {**comp.parameters, **params}
-            result = result._replace_component(dataclasses.replace(comp, parameters=merged))
+            kept_arrays = {k: v for k, v in comp.arrays.items()
+                           if not any(n in params for n in v)}
+            origins = {**comp.origins,
+                       **{n: f"{origin} {comp_name}.{n}" for n in params if origin}}
+            origins = {k: v for k, v in origins.items() if k in merged}
+            result = result._replace_component(dataclasses.replace(
+                comp, parameters=merged, arrays={**kept_arrays, **arrays.get(comp_name, {})},
+                origins=origins))
         return result
 
     def with_experiment(self, **changes: object) -> Assembly:
@@ -506,8 +527,12 @@ def _parse_component(name: str, table: Mapping) -> Component:
     if not isinstance(params_table, Mapping):
         raise AssemblyError(f"{where}: 'parameters' must be a table")
     params: dict[str, ParamValue] = {}
+    arrays: dict[str, tuple[str, ...]] = {}
     for key, value in params_table.items():
-        params.update(_expand_parameter(key, value, f"{where}.parameters"))
+        expanded = _expand_parameter(key, value, f"{where}.parameters")
+        params.update(expanded)
+        if isinstance(value, list | tuple):
+            arrays[key] = tuple(expanded)
     role = table.get("role", "")
     description = table.get("description", "")
     if not isinstance(role, str) or not isinstance(description, str):
@@ -516,7 +541,7 @@ def _parse_component(name: str, table: Mapping) -> Component:
     if not isinstance(feedthrough, bool):
         raise AssemblyError(f"{where}: 'feedthrough' must be true or false, got "
                             f"{feedthrough!r}")
-    return Component(name, fmu, role, every, params, description, feedthrough)
+    return Component(name, fmu, role, every, params, description, feedthrough, arrays)
 
 
 def _parse_signal(text: object, where: str) -> tuple[str, str]:
@@ -545,6 +570,9 @@ def _parse_connection(index: int, table: Mapping) -> Connection:
         raise AssemblyError(f"{where}: 'from' and 'to' must be component names")
     if isinstance(signals, str) or not isinstance(signals, list):
         raise AssemblyError(f"{where}: 'signals' must be a list")
+    if not signals:
+        raise AssemblyError(f"{where} ({src} -> {dst}): 'signals' is empty; a connection "
+                            "carries at least one signal")
     where = f"connection {src} -> {dst}"
     return Connection(src, dst, tuple(_parse_signal(s, where) for s in signals))
 
@@ -758,6 +786,13 @@ def time_grid(experiment: Experiment) -> tuple[float, float, int]:
     for key in ("step", "t_end"):
         if getattr(experiment, key) is None:
             raise AssemblyError(f"[experiment]: no {key!r}")
+    for key in ("t_start", "t_end", "step"):
+        value = getattr(experiment, key)
+        if isinstance(value, bool) or not isinstance(value, int | float) \
+                or not math.isfinite(value):
+            raise AssemblyError(f"[experiment] {key} = {value!r}: must be a finite number")
+    if h <= 0.0:
+        raise AssemblyError(f"[experiment] step = {h!r}: the step must be positive")
     span = experiment.t_end - t0
     ratio = span / h
     n = round(ratio)
@@ -878,28 +913,107 @@ START_RULE = ("before initialisation a host may set parameters, variables with "
               "initial='exact' or 'approx', and inputs (FMI 2.0)")
 
 
+_ELEMENT = re.compile(r"(?P<base>.+)\[(?P<index>[0-9]+(?:,[0-9]+)*)\]")
+
+
+def _array_elements(info: FMUInfo, base: str) -> tuple[str, ...]:
+    """The FMU's variables ``base[i]`` / ``base[i,j]``, in declaration order."""
+    out = []
+    for name in info.variables:
+        m = _ELEMENT.fullmatch(name)
+        if m and m.group("base") == base:
+            out.append(name)
+    return tuple(out)
+
+
+def _shape(names: Sequence[str]) -> str:
+    indices = [tuple(int(i) for i in _ELEMENT.fullmatch(n).group("index").split(","))
+               for n in names]
+    dims = {len(i) for i in indices}
+    if len(dims) != 1:
+        return f"{len(names)} elements"
+    return "x".join(str(max(i[d] for i in indices)) for d in range(dims.pop()))
+
+
+def _check_arrays(comp: Component, info: FMUInfo, where: str) -> None:
+    """A start value given as a list must give every element of the FMU's array, in its
+    shape (a shorter, longer or ragged list would be applied in part)."""
+    for base, given in comp.arrays.items():
+        origin = comp.origins.get(given[0], "") if given else ""
+        label = f"{origin}: " if origin else ""
+        elements = _array_elements(info, base)
+        if not elements:
+            var = info.variables.get(base)
+            if var is not None:
+                raise AssemblyError(
+                    f"{where}: {label}{base!r} is a scalar {var.type}, got a list of "
+                    f"{len(given)} values; give it one value")
+            raise AssemblyError(
+                f"{where}: {label}no array parameter {base!r}"
+                f"{_suggest(base, info.variables)}")
+        if set(given) != set(elements):
+            missing = [n for n in elements if n not in given]
+            extra = [n for n in given if n not in elements]
+            detail = []
+            if missing:
+                detail.append(f"missing {', '.join(missing[:4])}"
+                              f"{' ...' if len(missing) > 4 else ''}")
+            if extra:
+                detail.append(f"not in the FMU {', '.join(extra[:4])}"
+                              f"{' ...' if len(extra) > 4 else ''}")
+            raise AssemblyError(
+                f"{where}: {label}{base!r} is {_shape(elements)} ({len(elements)} "
+                f"elements) in the FMU, but the value gives {len(given)} element(s) "
+                f"({'; '.join(detail)}); an array value must give every element, in its "
+                "shape")
+
+
+def _check_range(var, value, shown: str, where: str) -> None:
+    if var.type not in ("Real", "Integer", "Enumeration") or isinstance(value, str):
+        return
+    if var.type == "Real" and not math.isfinite(value):
+        raise AssemblyError(f"{where}: {shown}: a Real start value must be finite")
+    low, high = var.min, var.max
+    if (low is not None and value < low) or (high is not None and value > high):
+        lo = "-inf" if low is None else repr(low)
+        hi = "inf" if high is None else repr(high)
+        bounds = f"[{lo}, {hi}]"
+        raise AssemblyError(
+            f"{where}: {shown}: out of the variable's declared range {bounds} (min/max in "
+            "modelDescription.xml)")
+
+
 def _start_values(comp: Component, info: FMUInfo) -> Mapping[str, ParamValue]:
     where = f"component {comp.name!r} ({info.path.name})"
+    _check_arrays(comp, info, where)
     converted = {}
     for pname, value in comp.parameters.items():
+        origin = comp.origins.get(pname)
+        shown = f"{origin}={value!r}" if origin else f"{pname!r} = {value!r}"
         var = info.variables.get(pname)
         if var is None:
+            label = f"{origin}: " if origin else ""
             raise AssemblyError(
-                f"{where}: no parameter {pname!r}{_suggest(pname, info.variables)}"
+                f"{where}: {label}no parameter {pname!r}{_suggest(pname, info.variables)}"
             )
         initial = var.initial or _default_initial(var)
         settable = var.variability != "constant" and (
             var.causality in ("parameter", "input") or initial in ("exact", "approx"))
         if not settable or var.causality == "independent":
             raise AssemblyError(
-                f"{where}: {pname!r} = {value!r}: {pname!r} is a {var.variability} "
+                f"{where}: {shown}: {pname!r} is a {var.variability} "
                 f"{var.causality} with initial={initial!r}, which cannot be given a start "
                 f"value; {START_RULE}"
             )
         try:
             converted[pname] = coerce_value(var, value)
         except TypeError as exc:
-            raise AssemblyError(f"{where}: start value {exc}") from None
+            rule = ""
+            if isinstance(value, str) and var.type in ("Real", "Integer", "Enumeration"):
+                rule = (f"; {var.type} values are decimal numbers (e.g. 1.6, 16, 2e-3; no "
+                        "'_', no hex)")
+            raise AssemblyError(f"{where}: {shown}: start value {exc}{rule}") from None
+        _check_range(var, converted[pname], shown, where)
     return MappingProxyType(converted)
 
 
@@ -912,6 +1026,11 @@ def _check_link(link: Link, infos: Mapping[str, FMUInfo], names) -> None:
     for end in (link.source, link.target):
         if end not in infos:
             raise AssemblyError(f"{where}: no component {end!r}{_suggest(end, names)}")
+    if link.source == link.target:
+        raise AssemblyError(
+            f"{where}: {link.source}.{link.output} feeds an input of its own component; a "
+            "connection joins two components (feed a value back inside the FMU, or "
+            "through another component)")
     _port(infos[link.source], link.source, link.output, "output", where)
     _port(infos[link.target], link.target, link.input, "input", where)
     out_type = infos[link.source].variables[link.output].type
@@ -967,6 +1086,9 @@ def _resolve_experiment(assembly: Assembly, infos: Mapping[str, FMUInfo]) -> Exp
 def _check_timing(assembly: Assembly) -> tuple[float, float, int]:
     t0, h, n_steps = time_grid(assembly.experiment)
     for comp in assembly.components:
+        if isinstance(comp.every, bool) or not isinstance(comp.every, int) or comp.every < 1:
+            raise AssemblyError(f"component {comp.name!r}: every = {comp.every!r}: 'every' "
+                                "must be an integer >= 1")
         if n_steps % comp.every:
             raise AssemblyError(
                 f"component {comp.name!r}: every = {comp.every}, but the run has {n_steps} "

@@ -18,11 +18,17 @@ def _feeds(info, name: str) -> str:
 
 
 def describe(path: Path) -> str:
-    """The text ``quadfmu info`` prints for one FMU."""
+    """The text ``quadfmu info`` prints for one FMU.
+
+    Raises
+    ------
+    FMUFormatError
+        For a file that is not a readable FMI 2.0 co-simulation FMU (naming it).
+    """
     from fmpy import read_model_description
 
+    info = fmu_info(path)  # refuses a broken FMU with its path and the reason
     md = read_model_description(str(path), validate=False)
-    info = fmu_info(path)
     lines = [
         f"{md.modelName}  ({Path(path).name}, FMI {md.fmiVersion}, {md.generationTool})",
         f"  {md.description or ''}".rstrip(),

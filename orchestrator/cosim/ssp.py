@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 import os
 import re
 import shutil
@@ -605,8 +606,11 @@ class _Reader:
             try:
                 every = int(ours.get("every", "1"))
             except ValueError:
+                every = 0
+            if every < 1:
                 raise AssemblyError(f"{self.archive}: {where}: every = "
-                                    f"{ours.get('every')!r} is not an integer") from None
+                                    f"{ours.get('every')!r}: 'every' must be an integer "
+                                    ">= 1") from None
         comp = Component(name, str(fmu.relative_to(self.base).as_posix()), role, every,
                          {}, elem.get("description", ""))
         return comp, params, connectors
@@ -760,21 +764,39 @@ class _Reader:
                                       f"unit conversion {unit!r} -> {var.unit!r}")
         return infos
 
+    def time_value(self, text: str, what: str, positive: bool = False) -> float:
+        """A time attribute, read as the TOML reader reads ``[experiment]``: a finite
+        number, positive for a step."""
+        try:
+            value = float(text)
+        except (TypeError, ValueError):
+            raise AssemblyError(f"{self.archive}: {what} = {text!r}: must be a number") from None
+        if not math.isfinite(value):
+            raise AssemblyError(f"{self.archive}: {what} = {text!r}: must be finite")
+        if positive and value <= 0.0:
+            raise AssemblyError(f"{self.archive}: {what} = {text!r}: a step must be positive")
+        return value
+
     def experiment(self, default: ET.Element | None, annotations: ET.Element | None,
                    names: list[str]) -> tuple[Experiment, tuple[str, ...] | None]:
         t_start, t_end = 0.0, None
         step = None
         if default is not None:
             self.children(default, "ssd:DefaultExperiment", ("ssd:Annotations",))
-            t_start = float(default.get("startTime", "0"))
+            t_start = self.time_value(default.get("startTime", "0"),
+                                      "ssd:DefaultExperiment startTime")
             if default.get("stopTime") is not None:
-                t_end = float(default.get("stopTime"))
+                t_end = self.time_value(default.get("stopTime"),
+                                        "ssd:DefaultExperiment stopTime")
             step = self.osp_step(default.find("ssd:Annotations", NS))
+            if step is not None:
+                step = self.time_value(repr(step), "the FixedStepAlgorithm step", True)
         ours = self.annotations(annotations, "Assembly")
         ordering, order, record = None, (), None
         if ours is not None:
             if ours.get("step"):
-                step = float(ours.get("step"))
+                step = self.time_value(ours.get("step"),
+                                       f"annotation {ANNOTATION_TYPE} step", True)
             ordering = ours.get("ordering") or None
             order = tuple(ours.get("order", "").split())
             patterns = [r.get("signals", "") for r in ours.findall("qf:Record", NS)]

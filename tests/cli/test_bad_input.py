@@ -1,0 +1,178 @@
+"""Bad input to ``quadfmu`` is refused before the first step: exit 2, no traceback, a
+message that names the file or flag, the variable, the value and the rule."""
+
+from __future__ import annotations
+
+import re
+import zipfile
+from pathlib import Path
+
+import pytest
+
+from orchestrator import cli
+from orchestrator.cosim import fmu as fmu_module
+
+REPO = Path(__file__).resolve().parents[2]
+FMUS = REPO / "fmus"
+PAPER = REPO / "assemblies" / "paper.toml"
+pytestmark = pytest.mark.skipif(not (FMUS / "QuadrotorPlant.fmu").exists(),
+                                reason="fmus/ not built")
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """Any instantiation fails the test: every refusal comes before the run."""
+    monkeypatch.setattr(fmu_module.FMUInstance, "instantiate",
+                        lambda self: pytest.fail("an FMU was instantiated"))
+
+
+def refused(capsys, argv, *patterns) -> str:
+    code = cli.main(argv)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    for pattern in patterns:
+        assert re.search(pattern, err), (pattern, err)
+    return err
+
+
+def simulate(tmp_path, *extra):
+    return ["simulate", "--t-end", "0.01", "--fmu-dir", str(FMUS), "--out",
+            str(tmp_path / "out"), *extra]
+
+
+@pytest.mark.parametrize("value, pattern", [
+    ("1_6", r"--set plant\.m='1_6'.*Real.*decimal"),
+    ("abc", r"--set plant\.m='abc'.*Real.*decimal"),
+    ("0x10", r"--set plant\.m='0x10'.*Real"),
+    ("nan", r"--set plant\.m='nan'"),
+    ("-1e400", r"--set plant\.m=.*finite"),
+])
+def test_set_values_are_read_strictly(tmp_path, capsys, no_run, value, pattern):
+    refused(capsys, simulate(tmp_path, "--set", f"plant.m={value}"), pattern)
+
+
+def _toml(tmp_path, extra: str, base: Path = PAPER) -> Path:
+    text = base.read_text().replace('fmu_dir = "../fmus"', f'fmu_dir = "{FMUS}"')
+    path = tmp_path / "a.toml"
+    path.write_text(text + "\n" + extra)
+    return path
+
+
+@pytest.mark.parametrize("extra, pattern", [
+    ("[components.position.parameters]\nxbar_scale = [0.5, 0.5]\n",
+     r"'xbar_scale' is 12 \(12 elements\).*gives 2 element.*every element"),
+    ("[components.attitude.parameters]\nG = [[1.0, 0.0], [0.0, 1.0]]\n",
+     r"'G' is 3x3 \(9 elements\).*gives 4"),
+    ("[components.attitude.parameters]\nG = [[1.0, 0.0, 0.0], [0.0, 1.0], [0.0, 0.0, 1.0]]\n",
+     r"'G' is 3x3.*gives 8"),
+    ("[components.plant.parameters]\nm = [1.6, 1.7]\n", r"'m' is a scalar Real, got a list"),
+])
+def test_array_values_must_have_their_shape(tmp_path, capsys, no_run, extra, pattern):
+    asm = _toml(tmp_path, extra)  # the paper file has no parameter tables: append ours
+    refused(capsys, simulate(tmp_path, "--assembly", str(asm)), pattern)
+
+
+def test_connection_with_no_signals_is_refused(tmp_path, capsys, no_run):
+    asm = _toml(tmp_path, '[[connections]]\nfrom = "plant"\nto = "position"\nsignals = []\n')
+    refused(capsys, simulate(tmp_path, "--assembly", str(asm)), r"'signals' is empty")
+
+
+def test_self_loop_is_refused(tmp_path, capsys, no_run):
+    text = PAPER.read_text().replace('fmu_dir = "../fmus"', f'fmu_dir = "{FMUS}"')
+    text = text.replace('signals = ["T"]', 'signals = ["T"]\n\n[[connections]]\nfrom = "plant"'
+                        '\nto = "plant"\nsignals = ["z->Mx"]', 1)
+    asm = tmp_path / "loop.toml"
+    asm.write_text(text)
+    refused(capsys, simulate(tmp_path, "--assembly", str(asm)),
+            r"plant -> plant.*its own component")
+
+
+def test_out_that_is_a_file_or_under_one(tmp_path, capsys, no_run):
+    afile = tmp_path / "file"
+    afile.write_text("x")
+    refused(capsys, ["simulate", "--t-end", "0.01", "--out", str(afile)],
+            r"--out .*file: is a file, not a folder")
+    refused(capsys, ["simulate", "--t-end", "0.01", "--out", str(afile / "sub")],
+            r"--out .*lies under .*file, which is a file")
+
+
+def test_unwritable_out_is_found_before_the_run(tmp_path, capsys, no_run, monkeypatch):
+    import tempfile
+
+    def denied(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "TemporaryFile", denied)  # also works as root
+    refused(capsys, ["simulate", "--t-end", "0.01", "--out", str(tmp_path / "ro")],
+            r"--out .*cannot write there \(Permission denied\)")
+
+
+def test_record_larger_than_the_disk_is_refused_with_the_estimate(tmp_path, capsys, no_run):
+    refused(capsys, ["simulate", "--t-end", "1e9", "--out", str(tmp_path / "big")],
+            r"would write about [0-9.e+]+ GiB of result\.csv, more than the .* free")
+
+
+@pytest.fixture(scope="module")
+def paper_ssp(tmp_path_factory) -> Path:
+    path = tmp_path_factory.mktemp("ssp") / "paper.ssp"
+    assert cli.main(["export-ssp", "--t-end", "1", "--out", str(path)]) == 0
+    return path
+
+
+def _edit_ssd(src: Path, dst: Path, old: str, new: str) -> Path:
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "SystemStructure.ssd":
+                text = data.decode()
+                assert old in text
+                data = text.replace(old, new, 1).encode()
+            zout.writestr(item, data)
+    return dst
+
+
+def test_exported_ssp_is_world_readable(paper_ssp):
+    assert paper_ssp.stat().st_mode & 0o044 == 0o044
+
+
+@pytest.mark.parametrize("old, new, pattern", [
+    ('step="0.001"', 'step="0"', r"\.ssp: annotation .* step = '0': a step must be positive"),
+    ('every="1"', 'every="0"', r"\.ssp: .*every = '0': 'every' must be an integer >= 1"),
+    ('stopTime="1.0"', 'stopTime="nan"',
+     r"\.ssp: ssd:DefaultExperiment stopTime = 'nan': must be finite"),
+    ('startTime="0.0"', 'startTime="abc"',
+     r"\.ssp: ssd:DefaultExperiment startTime = 'abc': must be a number"),
+])
+def test_ssp_timing_is_checked_like_toml(paper_ssp, tmp_path, capsys, no_run, old, new,
+                                         pattern):
+    bad = _edit_ssd(paper_ssp, tmp_path / "bad.ssp", old, new)
+    refused(capsys, ["simulate", "--assembly", str(bad), "--out", str(tmp_path / "o")],
+            pattern)
+
+
+@pytest.mark.parametrize("content", [b"junk", None, b"<fmiModelDescription"])
+def test_info_on_a_broken_fmu(tmp_path, capsys, content):
+    path = tmp_path / "Broken.fmu"
+    if content == b"junk":
+        path.write_bytes(content)
+    else:
+        with zipfile.ZipFile(path, "w") as z:
+            z.writestr("modelDescription.xml" if content else "other.txt", content or b"x")
+    refused(capsys, ["info", str(path)], r"Broken\.fmu: (not a readable FMU|cannot read)")
+
+
+def test_duplicate_value_reference_is_refused(tmp_path, capsys):
+    src, path = FMUS / "QuadrotorPlant.fmu", tmp_path / "Dup.fmu"
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(path, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode()
+                refs = re.findall(r'name="([xy])" valueReference="(\d+)"', text)
+                (_, vx), (_, vy) = refs[0], refs[1]
+                text = text.replace(f'name="y" valueReference="{vy}"',
+                                    f'name="y" valueReference="{vx}"', 1)
+                data = text.encode()
+            zout.writestr(item, data)
+    refused(capsys, ["info", str(path)], r"value reference \d+ to 'x' \(output\), 'y'")
