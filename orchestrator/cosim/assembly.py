@@ -496,7 +496,7 @@ def _parse_experiment(table: Mapping) -> Experiment:
         t_end = _number(table["t_end"], "[experiment] t_end")
     t_start = _number(table.get("t_start", 0.0), "[experiment] t_start")
     order = table.get("order", ())
-    if isinstance(order, str) or not all(isinstance(n, str) for n in order):
+    if not isinstance(order, list | tuple) or not all(isinstance(n, str) for n in order):
         raise AssemblyError(f"[experiment] order must be a list of component names: {order!r}")
     order = tuple(order)
     ordering = table.get("ordering")
