@@ -87,14 +87,31 @@ def expand(variables) -> list[tuple[str, Var, int]]:
     return out
 
 
+#: one :class:`Var` object per distinct declaration (see :func:`shared`)
+_SHARED: dict = {}
+
+
+def shared(v: Var) -> Var:
+    """The one :class:`Var` equal to ``v`` (the first made), so a re-run declaration keeps none.
+
+    pythonfmu 0.7.0 re-executes an FMU script's code at every ``fmi2Instantiate`` and
+    keeps a reference to each class so made (docs/fmu-host-contract.md#resources): the
+    class body's declarations would be kept too, about 10 KB per instantiation for the
+    plant. With the declarations shared, a re-run class body allocates no new ``Var``
+    for good. The key tells ``0.0`` from ``-0.0`` (``repr`` of the start value).
+    """
+    key = (v.name, v.unit, v.description, repr(v.start), v.type, v.shape, v.interval)
+    return _SHARED.setdefault(key, v)
+
+
 def real_var(name, unit, description, start=0.0, shape=(), interval=False) -> Var:
     """A Real variable (scalar, or an array with ``shape``); see :class:`Var`."""
-    return Var(name, unit, description, start, "Real", shape, interval)
+    return shared(Var(name, unit, description, start, "Real", shape, interval))
 
 
 def integer_var(name, description, start=0, unit="1") -> Var:
     """A scalar Integer variable; see :class:`Var`."""
-    return Var(name, unit, description, start, "Integer", ())
+    return shared(Var(name, unit, description, start, "Integer", ()))
 
 
 def parameter_var(cls, name, unit, description, shape=None) -> Var:

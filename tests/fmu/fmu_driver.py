@@ -55,6 +55,8 @@ run's ``failure``, ``calls``, ``messages`` and ``returns``.
 * ``counts`` (JSON): how often each FMI function was called;
 * ``messages`` (JSON): the FMU's own log, ``[status, category, message, call, time]``
   with the FMI call during which it arrived;
+* ``sys_path``: the length of ``sys.path`` before the first instantiation and after the
+  last run;
 * ``log`` (the driver's messages) and ``foreign`` (bundled packages that were NOT
   loaded from the FMU's resources, as JSON: must be ``{}``).
 
@@ -300,7 +302,9 @@ def main(job_path: str, out_path: str) -> int:
     md = read_model_description(job["fmu"])
     unzip = extract(job["fmu"])
     log: list = []
+    path_before = len(sys.path)
     records = [one_run(dict(job, **r), md, unzip, log) for r in job.get("runs", [{}])]
+    sys_path = [path_before, len(sys.path)]
     last = records[-1]
     fmu, failure, y, y_replay, outputs = (last[k] for k in ("fmu", "failure", "y",
                                                             "y_replay", "outputs"))
@@ -316,7 +320,7 @@ def main(job_path: str, out_path: str) -> int:
     np.savez(out_path, y=np.asarray(y, dtype=float), y_replay=np.asarray(y_replay, dtype=float),
              status=0 if ok else 1, failure=json.dumps(failure), calls=json.dumps(fmu.calls),
              counts=json.dumps(dict(fmu.counts)), messages=json.dumps(fmu.messages),
-             returns=json.dumps(fmu.returns), runs=json.dumps(runs),
+             returns=json.dumps(fmu.returns), runs=json.dumps(runs), sys_path=sys_path,
              log=np.asarray(log, dtype=object), outputs=np.asarray(outputs),
              foreign=json.dumps(foreign))
     if not instantiated or worst < FATAL:

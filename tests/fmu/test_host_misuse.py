@@ -220,3 +220,14 @@ def test_huge_finite_inputs_are_not_called_non_finite(built_fmus, tmp_path):
     (msg,) = [m[2] for m in res["messages"] if m[0] != "OK"]
     assert msg == ("QuadrotorPlant (driver): t=0: input Mx is not finite "
                    "([1e+308, inf, 1e+308, 0.0])")
+
+
+def test_instantiate_free_cycles_leave_sys_path_alone(built_fmus, tmp_path):
+    """pythonfmu puts the resources folder on sys.path at every fmi2Instantiate; the FMU
+    takes it off when its last instance is freed (bench/bench_cycles.py measures more)."""
+    run = {"params": {"m": 1.6}, "inputs": [[15.0, 0, 0, 0]] * 5, "input_names":
+           ["T", "Mx", "My", "Mz"], "h": H}
+    res = drive(built_fmus["QuadrotorPlant"], {"runs": [run] * 20}, tmp_path)
+    assert int(res["status"]) == 0 and res["foreign"] == {}
+    before, after = (int(x) for x in res["sys_path"])
+    assert after == before, (before, after)
