@@ -1,7 +1,7 @@
 """Resources of many FMU life cycles: memory and sys.path in one process, exits of many.
 
     python bench/bench_cycles.py [--fmu-dir fmus] [--fmu QuadrotorPlant] [--cycles 500]
-                                 [--steps 100] [--exits 100] [--tracemalloc]
+                                 [--steps 100] [--exits 100] [--tracemalloc] [--finalize]
 
 **Cycles.** One process instantiates, simulates ``--steps`` steps of 1 ms and frees the
 FMU ``--cycles`` times (fmpy, raw FMI calls, one extraction), and reports the resident
@@ -14,7 +14,8 @@ it also lists where the Python allocations that survive the cycles were made, by
 output first: Error logged, doStep Discard, then terminate and free) and ``abandon`` (the
 same misuse, then exit with the instance still allocated). None of them calls pythonfmu's
 ``finalizePythonInterpreter`` first (docs/tools.md#exit-time-abort), so an exit-time abort
-would show; every exit code other than 0 is counted as abnormal.
+would show (``--finalize``: they do, as our master and test driver do); every exit code
+other than 0 is counted as abnormal.
 
 The driver never imports a quadfmu package: the FMUs run their bundled code. Compare two
 builds by running it once per ``--fmu-dir``.
@@ -104,16 +105,36 @@ def cycles(fmu_path: Path, n: int, steps: int, trace: bool) -> None:
 
 
 def child(fmu_path: str, mode: str) -> int:
-    """One short simulation, then exit (the ``--child`` entry point)."""
+    """One short simulation, then exit (the ``--child`` entry point).
+
+    ``mode`` is ``clean``, ``misuse`` or ``abandon``; with a ``+finalize`` suffix the
+    process calls pythonfmu's ``finalizePythonInterpreter`` from an atexit handler, as
+    ``orchestrator.cosim.fmu`` and the test driver do.
+    """
+    mode, _, extra = mode.partition("+")
     md = read_model_description(fmu_path)
     unzip = extract(fmu_path)
+    if extra == "finalize":
+        import atexit
+        import ctypes
+
+        lib = next((Path(unzip) / "binaries").rglob("*.so"))
+
+        def release():
+            fn = ctypes.CDLL(str(lib), mode=os.RTLD_NOLOAD | os.RTLD_NOW).finalizePythonInterpreter
+            fn.argtypes, fn.restype = [], None
+            fn()
+
+        atexit.register(release)
     one_cycle(md, unzip, 20, misuse=mode != "clean", free_it=mode != "abandon")
     return 0
 
 
-def exits(fmu_path: Path, n: int) -> None:
-    print(f"{fmu_path.name}: {n} processes per mode, each one short simulation then exit")
+def exits(fmu_path: Path, n: int, finalize: bool) -> None:
+    print(f"{fmu_path.name}: {n} processes per mode, each one short simulation then exit"
+          + (" (finalizePythonInterpreter at exit)" if finalize else ""))
     for mode in ("clean", "misuse", "abandon"):
+        mode += "+finalize" if finalize else ""
         codes: Counter = Counter()
         for _ in range(n):
             p = subprocess.run([sys.executable, __file__, "--child", mode, str(fmu_path)],
@@ -133,12 +154,14 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=100)
     ap.add_argument("--exits", type=int, default=100)
     ap.add_argument("--tracemalloc", action="store_true")
+    ap.add_argument("--finalize", action="store_true",
+                    help="the exiting processes call finalizePythonInterpreter first")
     args = ap.parse_args()
     path = args.fmu_dir / f"{args.fmu}.fmu"
     if args.cycles:
         cycles(path, args.cycles, args.steps, args.tracemalloc)
     if args.exits:
-        exits(path, args.exits)
+        exits(path, args.exits, args.finalize)
     return 0
 
 
