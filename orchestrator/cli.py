@@ -81,7 +81,7 @@ def _prepare_simulation(args):
 
 #: Bytes of record that ``simulate`` holds for its metrics and figures; a longer run's
 #: report is computed on every n-th row (said in report.md); result.csv holds every row.
-REPORT_BUDGET = 96 * 2**20
+REPORT_BUDGET = 24 * 2**20
 
 _FIGURES = ("signals.png", "path3d.png", "position_errors.png", "euler_angles.png",
             "attitude_errors.png", "actuation.png")

@@ -795,6 +795,10 @@ def time_grid(experiment: Experiment) -> tuple[float, float, int]:
         raise AssemblyError(f"[experiment] step = {h!r}: the step must be positive")
     span = experiment.t_end - t0
     ratio = span / h
+    if not math.isfinite(ratio) or abs(ratio) > 2**53:
+        raise AssemblyError(
+            f"[experiment]: t_end - t_start = {span!r} s over the step {h!r} s gives "
+            f"{ratio!r} steps; the number of steps must be an integer below 2**53")
     n = round(ratio)
     if n < 1 or abs(ratio - n) > _GRID_TOLERANCE * n:
         raise AssemblyError(
