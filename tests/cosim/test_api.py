@@ -1,34 +1,46 @@
-"""The README's Python API: ``from orchestrator import master`` is the co-simulation core's
-master, and ``master.run`` on the paper's assembly gives a structured array, time first."""
+"""The README's Python API, as a user's script runs it (in its own process: a pythonfmu FMU
+loaded into a process makes that process's ``pythonfmu`` the FMU's bundled copy, which
+the builds of other test FMUs in the pytest process must not pick up)."""
 
 from __future__ import annotations
 
+import json
+import subprocess
+import sys
+import textwrap
 from pathlib import Path
-
-import numpy as np
-from numpy.testing import assert_allclose
 
 REPO = Path(__file__).resolve().parents[2]
 
-
-def test_readme_python_api():
+SCRIPT = textwrap.dedent("""
+    import json, sys
+    import numpy as np
     from orchestrator import master
     from orchestrator.cosim import master as core_master
-
-    assert master is core_master
-    rec = master.run(str(REPO / "assemblies" / "paper.toml"), params={"plant.m": 1.6},
-                     t_end=0.02)
-    assert rec.dtype.names[0] == "time" and "plant.z" in rec.dtype.names
-    assert_allclose(rec["time"], np.arange(21) * 1e-3, rtol=0, atol=1e-15)
-    assert np.all(np.isfinite(rec["plant.z"]))
-
-
-def test_unknown_attribute_is_an_attribute_error():
     import orchestrator
-
+    rec = master.run(sys.argv[1], params={"plant.m": 1.6}, t_end=0.02)
     try:
-        orchestrator.no_such_thing  # noqa: B018
+        orchestrator.no_such_thing
+        missing = None
     except AttributeError as e:
-        assert "no_such_thing" in str(e)
-    else:  # pragma: no cover
-        raise AssertionError("orchestrator.no_such_thing did not raise")
+        missing = str(e)
+    print(json.dumps({
+        "same": master is core_master,
+        "names": list(rec.dtype.names[:2]),
+        "has_z": "plant.z" in rec.dtype.names,
+        "time": rec["time"].tolist(),
+        "finite": bool(np.all(np.isfinite(rec["plant.z"]))),
+        "missing": missing,
+    }))
+""")
+
+
+def test_readme_python_api(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", SCRIPT, str(REPO / "assemblies" / "paper.toml")],
+                          capture_output=True, text=True, timeout=120, cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["same"], "from orchestrator import master is not orchestrator.cosim.master"
+    assert out["names"][0] == "time" and out["has_z"] and out["finite"]
+    assert out["time"] == [k * 1e-3 for k in range(21)]  # t_k = t0 + k*h, from the integer k
+    assert out["missing"] and "no_such_thing" in out["missing"]
