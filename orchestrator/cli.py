@@ -79,9 +79,11 @@ def _prepare_simulation(args):
     return checked, report.metrics_plan(checked)
 
 
-#: Bytes of record that ``simulate`` holds for its metrics and figures; a longer run's
-#: report is computed on every n-th row (said in report.md); result.csv holds every row.
-REPORT_BUDGET = 24 * 2**20
+#: Bytes of record that ``simulate`` holds for its metrics and figures: the paper's 100 s
+#: run (about 46 MB) is held whole, so its metrics are exact; a longer run's report is
+#: computed on every n-th row (said in report.md and metrics.json); result.csv holds every
+#: row.
+REPORT_BUDGET = 64 * 2**20
 
 _FIGURES = ("signals.png", "path3d.png", "position_errors.png", "euler_angles.png",
             "attitude_errors.png", "actuation.png")

@@ -1131,8 +1131,19 @@ def check_assembly(assembly: Assembly) -> CheckedAssembly:
     Raises
     ------
     AssemblyError
-        Naming the component and the variable, with the closest name when one exists.
+        Naming the assembly's file (when it came from one), the component and the
+        variable, with the closest name when one exists.
     """
+    try:
+        return _check(assembly)
+    except AssemblyError as e:
+        where = str(assembly.source) if assembly.source is not None else None
+        if where is None or where in str(e) or Path(where).name in str(e):
+            raise
+        raise AssemblyError(f"{where}: {e}") from None
+
+
+def _check(assembly: Assembly) -> CheckedAssembly:
     names = assembly.component_names
     if len(set(names)) != len(names):
         raise AssemblyError(f"assembly {assembly.name!r}: duplicate component names")
