@@ -38,6 +38,10 @@ from dataclasses import dataclass
 __all__ = ["Executor", "ExecutorOptions", "Outcome", "default_workers"]
 
 
+#: Dask configuration of the LocalCluster's workers (see :meth:`Executor.__enter__`)
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
+
+
 def default_workers() -> int:
     """The number of cores of this machine (at least 1)."""
     return max(1, os.cpu_count() or 1)
@@ -131,6 +135,7 @@ class Executor:
             for plugin in self.plugins:
                 plugin.setup(None)
             return self
+        import dask
         from distributed import Client, LocalCluster
 
         if o.scheduler is not None:
@@ -141,6 +146,11 @@ class Executor:
             # cluster down in order instead of having every worker die at once.
             previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
             try:
+                # The workers' statistical profiler samples every thread every 10 ms and
+                # takes the GIL each time, which a co-simulation (Python callbacks at every
+                # FMI call) pays for: off on our own workers (the nannies pass this config
+                # on to the worker processes).
+                dask.config.set(WORKER_CONFIG)
                 self.cluster = LocalCluster(
                     n_workers=o.workers or default_workers(), threads_per_worker=1,
                     processes=True, dashboard_address=":0" if o.dashboard else None,
