@@ -60,6 +60,8 @@ def _citations():
     link = re.compile(r"\]\(((?:\.\./|docs/)?[\w-]+\.md)(#[\w-]+)?\)")
     named = re.compile(r"docs/([\w-]+\.md), ([A-Z][\w ./-]*[\w])")
     for f in FILES:
+        if f.name == Path(__file__).name:  # this file's docstring shows the forms
+            continue
         text = f.read_text(encoding="utf-8", errors="replace")
         rel = f.relative_to(REPO)
         for m in page_ref.finditer(text):
