@@ -19,10 +19,16 @@ PAPER_TABLE2 = {
 }
 
 
-def _plt():
+def pyplot():
+    """matplotlib's pyplot on the file-only Agg backend, as every figure of the studies uses it.
+
+    Legends go to the upper right: matplotlib's default ("best") searches the position over
+    every plotted point, which took 10 of the 13 s of the paper's 100 s report.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
+    matplotlib.rcParams["legend.loc"] = "upper right"
     import matplotlib.pyplot as plt
 
     return plt
@@ -38,7 +44,7 @@ def _has(rec, *cols):
 
 
 def plot_path(rec, path: Path, roles=mt.DEFAULT_ROLES):
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     tr, pl = roles.trajectory, roles.plant
@@ -56,7 +62,7 @@ def plot_path(rec, path: Path, roles=mt.DEFAULT_ROLES):
 
 def plot_series(t, series: dict, path: Path, ylabel: str, title: str, sharex=True):
     """One panel per key of ``series``; each value is {label: array}."""
-    plt = _plt()
+    plt = pyplot()
     n = len(series)
     fig, axes = plt.subplots(n, 1, figsize=(8, 1.9 * n + 0.6), sharex=sharex, squeeze=False)
     for ax, (name, curves) in zip(axes[:, 0], series.items(), strict=True):
@@ -66,7 +72,7 @@ def plot_series(t, series: dict, path: Path, ylabel: str, title: str, sharex=Tru
         ax.set_ylabel(f"{name} {ylabel}".strip())
         ax.grid(alpha=0.3)
         if len(curves) > 1:
-            ax.legend(fontsize=7, loc="best")
+            ax.legend(fontsize=7)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title)
     fig.tight_layout()

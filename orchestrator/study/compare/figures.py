@@ -17,12 +17,9 @@ ZOOM = 5.0
 
 
 def _pyplot():
-    import matplotlib
+    from orchestrator.study.report import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+    return pyplot()
 
 
 def _save(plt, fig, out: Path, name: str, files: list) -> None:

@@ -89,10 +89,9 @@ def _shipped_defaults() -> dict | None:
 
 def plot_iterations(result: IdentifyResult, path: Path) -> None:
     """Every element of F1 and G against the iteration (the paper's Fig. 4)."""
-    import matplotlib
+    from orchestrator.study.report import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     its = [it.index for it in result.iterations]
     F1 = np.array([it.F1 for it in result.iterations])
@@ -110,7 +109,7 @@ def plot_iterations(result: IdentifyResult, path: Path) -> None:
         ax.set_title(f"elements of {name}")
         ax.set_xticks(its)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, ncol=3 if name == "F1" else 1, loc="best")
+        ax.legend(fontsize=6, ncol=3 if name == "F1" else 1, loc="upper right")
     a1.set_ylabel("F1 element [1/s², 1/s]")
     a2.set_ylabel("G element [1/(kg m²)]")
     fig.suptitle("Algorithm 1: identified F1 and G per iteration (cf. the paper's Fig. 4)")

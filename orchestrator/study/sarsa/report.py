@@ -14,10 +14,9 @@ from orchestrator.study.sarsa.state import Baseline
 
 def plot_learning(logs: Sequence[Sequence[Mapping]], baseline: Baseline, path: Path) -> None:
     """Reward and S̄ per channel vs episode, one line per agent."""
-    import matplotlib
+    from orchestrator.study.report import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axs = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
     for i, c in enumerate(CHANNELS):
@@ -50,10 +49,9 @@ def plot_learning(logs: Sequence[Sequence[Mapping]], baseline: Baseline, path: P
 def plot_fig8(before: Mapping, after: Mapping, noise_before: Mapping, noise_after: Mapping,
               path: Path) -> None:
     """The paper's Fig. 8: MAE per angle and rate, original vs tuned (noise off and on)."""
-    import matplotlib
+    from orchestrator.study.report import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.2))
     groups = (("Euler angles", ("phi", "theta", "psi"), "MAE (deg)"),

@@ -74,10 +74,9 @@ def _fmt(x) -> str:
 
 
 def _boxplot(rows, variants, metric, path: Path) -> None:
-    import matplotlib
+    from orchestrator.study.report import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     data = [_values(rows, v, metric) for v in variants]
     fig, ax = plt.subplots(figsize=(1.3 * len(variants) + 2.5, 3.6))

@@ -53,10 +53,9 @@ def write_report(out: Path, r: dict) -> None:
 
 def plot_convergence(out: Path, grid: dict, nm: dict) -> None:
     """convergence.png: the best J so far per baseline, grid then Nelder–Mead."""
-    import matplotlib
+    from orchestrator.study.report import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(7, 4))
     for i, law in enumerate(grid):
