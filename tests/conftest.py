@@ -10,6 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import settings
+
+#: no example database: hypothesis would write .hypothesis/ into the repository, which the
+#: reproduce claim checks stays untouched (and the examples are cheap to find again)
+settings.register_profile("quadfmu", database=None)
+settings.load_profile("quadfmu")
 
 REPO = Path(__file__).resolve().parent.parent
 DRIVER = REPO / "tests" / "fmu" / "fmu_driver.py"
