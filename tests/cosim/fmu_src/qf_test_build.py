@@ -4,12 +4,14 @@
 ``QfTestFault`` (fails on purpose) with pythonfmu into a folder, once per process, and
 adds the quadfmu ``Timing`` vendor annotation (:func:`add_timing_annotation`) for their
 interval outputs: the gain's commands ``y`` and ``z`` and the latch's applied input
-``a_act``.
+``a_act``. Every output is declared ``dependencies=""`` (no direct feedthrough): pythonfmu
+writes no dependencies, which FMI 2.0 reads as "every input".
 """
 
 from __future__ import annotations
 
 import atexit
+import re
 import shutil
 import tempfile
 import zipfile
@@ -29,7 +31,8 @@ _built: dict[str, Path] = {}
 
 
 def add_timing_annotation(fmu: Path, interval: tuple[str, ...] | list[str]) -> None:
-    """Rewrite ``modelDescription.xml`` inside ``fmu`` with a quadfmu Timing annotation.
+    """Rewrite ``modelDescription.xml`` inside ``fmu``: a quadfmu Timing annotation (when
+    ``interval`` names outputs) and ``dependencies=""`` on every output.
 
     The ``<VendorAnnotations>`` element goes where FMI 2.0 puts it: before
     ``<ModelVariables>``.
@@ -47,7 +50,10 @@ def add_timing_annotation(fmu: Path, interval: tuple[str, ...] | list[str]) -> N
             if info.filename == "modelDescription.xml":
                 text = data.decode("utf-8")
                 assert "<ModelVariables>" in text and "VendorAnnotations" not in text
-                data = text.replace("<ModelVariables>", annotation + "<ModelVariables>", 1)
+                if interval:
+                    text = text.replace("<ModelVariables>", annotation + "<ModelVariables>", 1)
+                data = re.sub(r'<Unknown index="(\d+)"\s*/>',
+                              r'<Unknown index="\1" dependencies=""/>', text)
             archive.writestr(info, data)
     tmp.replace(fmu)
 
@@ -72,7 +78,6 @@ def build_test_fmus(dest: Path | None = None) -> dict[str, Path]:
         for stem, (name, interval) in TEST_FMUS.items():
             path = Path(FmuBuilder.build_FMU(HERE / f"{stem}.py", dest=dest))
             assert path.name == name, path
-            if interval:
-                add_timing_annotation(path, interval)
+            add_timing_annotation(path, interval)
             _built[stem.removeprefix("qf_test_")] = path
     return dict(_built)

@@ -56,14 +56,6 @@ class QfTestFault(Fmi2Slave):
             Real("n_steps", causality=Fmi2Causality.output, initial=Fmi2Initial.calculated)
         )
 
-    def to_xml(self, model_options=None):
-        """The model description, declaring ``dependencies=""``: no output feeds through
-        (pythonfmu writes no dependencies, which FMI 2.0 reads as "every input")."""
-        root = super().to_xml(model_options or {})
-        for unknown in root.iter("Unknown"):
-            unknown.set("dependencies", "")
-        return root
-
     def _reason(self, text):
         return f"fault ({self.instance_name}): {text}"
 

@@ -35,14 +35,6 @@ class QfTestGain(Fmi2Slave):
                 Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated)
             )
 
-    def to_xml(self, model_options=None):
-        """The model description, declaring ``dependencies=""``: no output feeds through
-        (pythonfmu writes no dependencies, which FMI 2.0 reads as "every input")."""
-        root = super().to_xml(model_options or {})
-        for unknown in root.iter("Unknown"):
-            unknown.set("dependencies", "")
-        return root
-
     def exit_initialization_mode(self):
         self.y = float(self.y0)
         self.z = float(self.y0)

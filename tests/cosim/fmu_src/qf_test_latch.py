@@ -39,14 +39,6 @@ class QfTestLatch(Fmi2Slave):
                 Real(name, causality=Fmi2Causality.output, initial=Fmi2Initial.calculated)
             )
 
-    def to_xml(self, model_options=None):
-        """The model description, declaring ``dependencies=""``: no output feeds through
-        (pythonfmu writes no dependencies, which FMI 2.0 reads as "every input")."""
-        root = super().to_xml(model_options or {})
-        for unknown in root.iter("Unknown"):
-            unknown.set("dependencies", "")
-        return root
-
     def _set_a(self, value):
         self.a = value
         self.n_set_a += 1.0
