@@ -6,7 +6,6 @@ tool (:func:`orchestrator.cosim.ssp.read_ssp`; the supported subset is in ``docs
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 from orchestrator.study.common import PAPER_ASSEMBLY
@@ -17,7 +16,7 @@ def cmd_export_ssp(args) -> int:
     from orchestrator.cosim import assembly as asm
     from orchestrator.cosim.load import load_assembly
     from orchestrator.cosim.ssp import write_ssp
-    from orchestrator.study.verbs import apply_swaps, parse_sets
+    from orchestrator.study.verbs import apply_swaps, parse_sets, usage_error
 
     try:
         a = load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
@@ -28,8 +27,7 @@ def cmd_export_ssp(args) -> int:
         a = a.with_experiment(t_end=args.t_end, step=args.dt, ordering=args.ordering)
         out = write_ssp(a, Path(args.out))
     except (ValueError, OSError, asm.AssemblyError) as exc:
-        print(f"quadfmu: error: {exc}", file=sys.stderr)
-        return 2
+        return usage_error(str(exc))
     order = " -> ".join(a.experiment.order) if a.experiment.order else "none"
     print(f"wrote {out} ({len(a.components)} components, {len(a.links())} connections, "
           f"{a.experiment.ordering}, order {order})")

@@ -8,21 +8,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.study.common import log
 from orchestrator.study.compare.options import CompareOptions
 from orchestrator.study.verbs import add_options, options_from_args
 
 
 def _cmd(args) -> int:
     from orchestrator.study.compare.run import compare
-    from orchestrator.study.verbs import RESULTS, new_out_dir
+    from orchestrator.study.verbs import RESULTS, new_out_dir, usage_error
 
     out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "compare")
     try:
         opts = options_from_args(CompareOptions, args, out=str(out))
     except ValueError as e:
-        log(f"quadfmu: error: {e}")
-        return 2
+        return usage_error(str(e))
     s = compare(opts)
     print((out / "table2.md").read_text(encoding="utf-8").split("\n\n")[1])
     print(f"wrote {out}/table2.csv, table2.md, attitude.*, "

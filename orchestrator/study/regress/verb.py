@@ -12,6 +12,7 @@ from orchestrator.study.regress.references import DATA, check_all, update
 def cmd_regress(args) -> int:
     """Check (default) or regenerate (``--update``) the per-FMU references."""
     from orchestrator.study.common import FMU_DIR
+    from orchestrator.study.verbs import usage_error
 
     fmu_dir = Path(args.fmu_dir) if args.fmu_dir else FMU_DIR
     data_dir = Path(args.data) if args.data else DATA
@@ -25,8 +26,7 @@ def cmd_regress(args) -> int:
     try:
         results = check_all(fmus, data_dir, workers=args.workers, names=args.only or None)
     except (ValueError, OSError) as exc:
-        print(f"quadfmu: error: {exc}", file=sys.stderr)
-        return 2
+        return usage_error(str(exc))
     for name, msg in results.items():
         print(f"{name:16s} {'ok' if msg is None else 'DIFFERS'}")
     bad = [m for m in results.values() if m]

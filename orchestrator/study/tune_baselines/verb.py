@@ -8,21 +8,19 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.study.common import log
 from orchestrator.study.tune_baselines.options import TuneOptions
 from orchestrator.study.verbs import add_options, options_from_args
 
 
 def _cmd(args) -> int:
     from orchestrator.study.tune_baselines.procedure import tune
-    from orchestrator.study.verbs import RESULTS, new_out_dir
+    from orchestrator.study.verbs import RESULTS, new_out_dir, usage_error
 
     out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "tune-baselines")
     try:
         opts = options_from_args(TuneOptions, args, out=str(out))
     except ValueError as e:
-        log(f"quadfmu: error: {e}")
-        return 2
+        return usage_error(str(e))
     r = tune(opts)
     for law, s in r["summary"].items():
         print(f"{law}: J {s['J_placeholder']:.6f} -> {s['J_tuned']:.6f} m ({s['choice']})")
