@@ -6,16 +6,20 @@ import json
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
 import pytest
 from hypothesis import settings
+from hypothesis.configuration import set_hypothesis_home_dir
 
-#: no example database: hypothesis would write .hypothesis/ into the repository, which the
-#: reproduce claim checks stays untouched (and the examples are cheap to find again)
+#: hypothesis keeps nothing in the repository (the reproduce claim checks the work tree
+#: stays untouched while other test processes run): no example database (the examples
+#: are cheap to find again), and its other caches under the temporary folder
 settings.register_profile("quadfmu", database=None)
 settings.load_profile("quadfmu")
+set_hypothesis_home_dir(Path(tempfile.gettempdir()) / "quadfmu-hypothesis")
 
 REPO = Path(__file__).resolve().parent.parent
 DRIVER = REPO / "tests" / "fmu" / "fmu_driver.py"
