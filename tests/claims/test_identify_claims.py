@@ -39,6 +39,9 @@ EPS = 1e-2
 #: (lstsq) or libm may change the last bits, which the two closed-loop iterations carry
 #: on; 1e-9 relative leaves room for that and is five orders below any real change of
 #: the identification (T1 = 5 s instead of 20 s moves G by about 1e-3 relative).
+#: Entries that are zero in exact arithmetic (F1's z row against the angles, about 1e-13)
+#: are round-off on every platform and differ by 100 % between CPUs (seen: Intel against
+#: AMD EPYC, the same wheels), so the bound is also 1e-9 of the matrix's largest entry.
 SHIPPED_RTOL = 1e-9
 
 
@@ -125,7 +128,9 @@ def test_shipped_defaults_are_this_identification(run, claims_fmus):
     shipped = _json(idf.DEFAULTS_FILE)
     assert load_defaults()["source"] == shipped["source"]  # the file the package loads
     for k in ("F1", "G"):
-        assert_allclose(run["identified"][k], shipped[k], rtol=SHIPPED_RTOL, atol=0, err_msg=k)
+        scale = np.abs(np.asarray(shipped[k])).max()
+        assert_allclose(run["identified"][k], shipped[k], rtol=SHIPPED_RTOL,
+                        atol=SHIPPED_RTOL * scale, err_msg=k)
     assert "converged after 2 iteration(s)" in shipped["source"]
     assert "--t1 20 --eps 0.01" in shipped["source"]  # the README's command, defaults
     # and the fresh MFISMC FMU carries them as its parameter defaults; its
