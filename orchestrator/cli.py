@@ -93,28 +93,47 @@ _SIGNAL_NAMES = {2: "SIGINT", 15: "SIGTERM"}
 
 class _Tee:
     """The sink of a ``simulate`` run: every chunk to result.csv, every n-th row kept
-    for the report."""
+    for the report.
 
-    def __init__(self, stream, every: int):
+    The kept rows go into one array allocated before the run (``rows`` is the run's row
+    count), so that the report's record is never held twice; a record with String
+    columns, whose width grows with the values, keeps a list of chunks instead.
+    """
+
+    def __init__(self, stream, every: int, dtype, rows: int):
+        import numpy as np
+
         self.stream = stream
         self.every = every
-        self.kept: list = []
+        self.dtype = dtype
         self.rows = 0
+        self.kept: list = []
+        fixed = all(dtype[n].kind != "U" for n in dtype.names)
+        self.buffer = np.empty(-(-rows // every), dtype=dtype) if fixed else None
+        self.n_kept = 0
 
     def __call__(self, chunk) -> None:
         self.stream.write(chunk)
         first = (-self.rows) % self.every
-        self.kept.append(chunk[first::self.every].copy() if self.every > 1 else chunk)
         self.rows += len(chunk)
+        rows = chunk[first::self.every]
+        if self.buffer is None:
+            self.kept.append(rows.copy())
+            return
+        end = min(self.n_kept + len(rows), len(self.buffer))
+        self.buffer[self.n_kept:end] = rows[:end - self.n_kept]
+        self.n_kept = end
 
-    def record(self, dtype):
+    def record(self):
         """The rows kept, as one structured array."""
         import numpy as np
 
+        if self.buffer is not None:
+            return self.buffer[:self.n_kept]
         if not self.kept:
-            return np.empty(0, dtype=dtype)
+            return np.empty(0, dtype=self.dtype)
         widest = max((c.dtype for c in self.kept), key=lambda d: d.itemsize)
-        return np.concatenate([c.astype(widest) for c in self.kept])
+        return np.concatenate([c.astype(widest, copy=False) for c in self.kept])
 
 
 def _check_out(out: Path) -> str | None:
@@ -141,8 +160,9 @@ def _run_simulation(checked, out: Path, flag, tees: list):
     from orchestrator.cosim import master, record
 
     every = max(1, -(-master.record_bytes(checked) // REPORT_BUDGET))
-    stream = record.CSVStream(out / "result.csv", master.record_dtype(checked).names)
-    tee = _Tee(stream, every)
+    dtype = master.record_dtype(checked)
+    stream = record.CSVStream(out / "result.csv", dtype.names)
+    tee = _Tee(stream, every, dtype, checked.n_steps + 1)
     tees.append(tee)
     try:
         outcome = master.execute(checked, progress=True, stop=flag, sink=tee, keep=False)
@@ -151,7 +171,7 @@ def _run_simulation(checked, out: Path, flag, tees: list):
         outcome, failed = None, e
     finally:
         stream.close()
-    return tee.record(master.record_dtype(checked)), every, tee.rows, outcome, failed
+    return tee.record(), every, tee.rows, outcome, failed
 
 
 def _run_info(args, checked, wall, outcome, failed) -> dict:

@@ -121,20 +121,13 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     for name in names:
         if "," in name or "\n" in name or '"' in name:
             raise ValueError(f"field name {name!r} cannot be written to this CSV")
-    if not _is_float_record(result):
-        return _write_typed_csv(result, path)
-    names, values = to_2d(result)
-    text = io.StringIO()
-    if values.size:
-        np.savetxt(text, values, fmt="%.17g", delimiter=",")
-    body = text.getvalue().replace("nan", "")  # %.17g writes every NaN as 'nan'
-    data = (",".join(names) + "\n" + body).encode("utf-8")
-    return atomic_write_with(path, lambda handle: handle.write(data))
+    header = _header(names).encode("utf-8")
 
+    def write(handle) -> None:
+        handle.write(header)
+        _write_lines(handle.write, result)
 
-def _write_typed_csv(result: np.ndarray, path) -> Path:
-    data = (_header(result.dtype.names) + _typed_lines(result)).encode("utf-8")
-    return atomic_write_with(path, lambda handle: handle.write(data))
+    return atomic_write_with(path, write)
 
 
 def _header(names) -> str:
@@ -150,8 +143,15 @@ def _typed_lines(result: np.ndarray) -> str:
     return text.getvalue()
 
 
+#: Rows formatted at a time. The text of a few dozen rows is a small allocation that the
+#: C heap reuses; formatting a whole 4096-row chunk (4 MB of text, then its copies) made
+#: the heap of a long run grow by about 1 kB per row that was never given back
+#: (docs/cosim.md, Streaming). Measured: 64-row pieces are also slightly faster.
+_PIECE = 64
+
+
 def _lines(result: np.ndarray) -> str:
-    """The CSV lines of a chunk of rows, formatted as :func:`write_csv` formats them."""
+    """The CSV lines of a few rows, formatted as :func:`write_csv` formats them."""
     if not _is_float_record(result):
         return _typed_lines(result)
     _, values = to_2d(result)
@@ -159,15 +159,21 @@ def _lines(result: np.ndarray) -> str:
         return ""
     text = io.StringIO()
     np.savetxt(text, values, fmt="%.17g", delimiter=",")
-    return text.getvalue().replace("nan", "")
+    return text.getvalue().replace("nan", "")  # %.17g writes every NaN as 'nan'
+
+
+def _write_lines(write, result: np.ndarray) -> None:
+    """``write`` the UTF-8 CSV lines of ``result``, :data:`_PIECE` rows at a time."""
+    for i in range(0, len(result), _PIECE):
+        write(_lines(result[i:i + _PIECE]).encode("utf-8"))
 
 
 class CSVStream:
     """Write a record to CSV chunk by chunk as a run goes (same format as :func:`write_csv`).
 
     The header is written when the stream is opened; each :meth:`write` appends whole
-    lines in one write and flushes, so the file holds complete, parseable rows whenever
-    Python code runs (a signal handler too). Memory is one chunk's text.
+    lines, a few dozen rows at a time, and flushes, so the file holds complete, parseable
+    rows whenever Python code runs (a signal handler too). Memory is a few rows' text.
 
     Parameters
     ----------
@@ -183,15 +189,15 @@ class CSVStream:
         self.path = Path(path)
         self.names = tuple(names)
         self.rows = 0
-        self._handle = open(self.path, "w", encoding="utf-8", newline="")  # noqa: SIM115
-        self._handle.write(",".join(self.names) + "\n")
+        self._handle = open(self.path, "wb")  # noqa: SIM115
+        self._handle.write(_header(self.names).encode("utf-8"))
         self._handle.flush()
 
     def write(self, chunk: np.ndarray) -> None:
         """Append the rows of a structured chunk (its fields the stream's names)."""
         if chunk.dtype.names != self.names:
             raise ValueError(f"{self.path}: chunk fields differ from the header")
-        self._handle.write(_lines(chunk))
+        _write_lines(self._handle.write, chunk)
         self._handle.flush()
         self.rows += len(chunk)
 

@@ -34,6 +34,20 @@ def pyplot():
     return plt
 
 
+def save_figure(fig, path: Path, dpi: int = 110) -> None:
+    """Save a figure atomically, close it, and free it now.
+
+    A closed figure is a web of reference cycles that waits for the cyclic garbage
+    collector; a report of several figures of long records then held them all (about
+    10 MB each, measured), so every figure is collected as soon as it is written.
+    """
+    import gc
+
+    atomic_save_figure(fig, path, dpi=dpi)
+    pyplot().close(fig)
+    gc.collect()
+
+
 def write_json(obj, path: Path) -> None:
     """``obj`` as JSON (indent 2, sorted keys), atomically, with the project's encoder."""
     atomic_write_json(path, obj)
@@ -43,41 +57,93 @@ def _has(rec, *cols):
     return all(c in rec.dtype.names for c in cols)
 
 
+#: Points a curve of a figure keeps at most: an envelope of this many bins, each giving
+#: its lowest and highest point, in time order. A figure is 880 pixels wide, so the
+#: envelope draws what every row would (no peak is lost), while matplotlib's copies and
+#: caches of 45 curves of 100,000 rows each (the signals figure of a 300 s run) took
+#: 300 MB (docs/cosim.md, Streaming and memory).
+PLOT_BINS = 2000
+
+
+def envelope(n: int, y, bins: int = PLOT_BINS) -> np.ndarray:
+    """The indices of the rows of ``y`` (length ``n``) that a figure draws.
+
+    Every row when ``n <= 2 * bins``; otherwise, for each of ``bins`` runs of equal
+    length, the row of its minimum and the row of its maximum (NaN counts as both), then
+    the rows left over at the end, all in increasing order.
+    """
+    if n <= 2 * bins:
+        return np.arange(n)
+    y = np.asarray(y, dtype=float)
+    k = n // bins
+    blocks = y[:bins * k].reshape(bins, k)
+    base = np.arange(bins) * k
+    lo = base + np.argmin(blocks, axis=1)
+    hi = base + np.argmax(blocks, axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    return np.concatenate([np.column_stack([first, second]).ravel(),
+                           np.arange(bins * k, n)])
+
+
+def thin(n: int, points: int = 2 * PLOT_BINS) -> np.ndarray:
+    """Every k-th of ``n`` rows and the last one: at most about ``points`` rows (a path in
+    space, where an envelope of one coordinate means nothing)."""
+    rows = np.arange(0, n, max(1, -(-n // points)))
+    return rows if n == 0 or rows[-1] == n - 1 else np.append(rows, n - 1)
+
+
 def plot_path(rec, path: Path, roles=mt.DEFAULT_ROLES):
     plt = pyplot()
     fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
     tr, pl = roles.trajectory, roles.plant
+    sub = rec[thin(len(rec))]
     if _has(rec, f"{tr}.xd"):
-        ax.plot(rec[f"{tr}.xd"], rec[f"{tr}.yd"], rec[f"{tr}.zd"], "k--", lw=1, label="reference")
-    ax.plot(rec[f"{pl}.x"], rec[f"{pl}.y"], rec[f"{pl}.z"], "C0", lw=1.2, label="flown")
+        ax.plot(sub[f"{tr}.xd"], sub[f"{tr}.yd"], sub[f"{tr}.zd"], "k--", lw=1, label="reference")
+    ax.plot(sub[f"{pl}.x"], sub[f"{pl}.y"], sub[f"{pl}.z"], "C0", lw=1.2, label="flown")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
     ax.legend()
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
+
+
+#: Legend entries a panel holds inside itself; more go in columns beside it.
+_LEGEND_ROWS = 8
 
 
 def plot_series(t, series: dict, path: Path, ylabel: str, title: str, sharex=True):
-    """One panel per key of ``series``; each value is {label: array}."""
+    """One panel per key of ``series``; each value is {label: array}.
+
+    A curve longer than ``2 * PLOT_BINS`` points is drawn through its :func:`envelope`.
+    A panel of more than ``_LEGEND_ROWS`` curves has its legend in columns to the right
+    of the panels (inside, it would cover the curves and run past the panel).
+    """
     plt = pyplot()
+    t = np.asarray(t)
     n = len(series)
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.9 * n + 0.6), sharex=sharex, squeeze=False)
+    widest = max((len(c) for c in series.values()), default=0)
+    columns = -(-widest // _LEGEND_ROWS) if widest > _LEGEND_ROWS else 0
+    fig, axes = plt.subplots(n, 1, figsize=(8 + 1.0 * columns, 1.9 * n + 0.6),
+                             sharex=sharex, squeeze=False)
     for ax, (name, curves) in zip(axes[:, 0], series.items(), strict=True):
         for label, y in curves.items():
             style = "k--" if "reference" in label or "set-point" in label else "-"
-            ax.plot(t, y, style, lw=1, label=label)
+            rows = envelope(len(t), y)
+            ax.plot(t[rows], np.asarray(y)[rows], style, lw=1, label=label)
         ax.set_ylabel(f"{name} {ylabel}".strip())
         ax.grid(alpha=0.3)
-        if len(curves) > 1:
+        if len(curves) > _LEGEND_ROWS:
+            ax.legend(fontsize=6, loc="upper left", bbox_to_anchor=(1.01, 1.0),
+                      borderaxespad=0.0, ncol=-(-len(curves) // _LEGEND_ROWS),
+                      handlelength=1.2, columnspacing=0.8)
+        elif len(curves) > 1:
             ax.legend(fontsize=7)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title)
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 #: The quadrotor metrics of ``simulate``: group -> (roles it needs, columns it needs).

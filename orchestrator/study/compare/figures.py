@@ -8,8 +8,8 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_save_figure
 from orchestrator.study.compare.options import ANGLES, AXES, CONTROLLERS, CompareOptions
+from orchestrator.study.report import save_figure
 
 LABELS = {"mfismc": "MFISMC", "pid": "PID"}
 #: the right-hand column of the attitude figures shows the first ZOOM seconds
@@ -24,8 +24,7 @@ def _pyplot():
 
 def _save(plt, fig, out: Path, name: str, files: list) -> None:
     fig.tight_layout()
-    atomic_save_figure(fig, out / name, dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / name, dpi=110)
     files.append(name)
 
 

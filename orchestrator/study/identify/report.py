@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_save_figure, atomic_write, atomic_write_json
+from orchestrator.cosim.files import atomic_write, atomic_write_json
 from orchestrator.study.identify.algorithm import IdentifyResult, _fmt_diag
 from orchestrator.study.identify.options import DEFAULTS_FILE, DEFAULTS_RELATIVE
 from orchestrator.study.identify.regression import _stack, check_G, physics_check
@@ -89,7 +89,7 @@ def _shipped_defaults() -> dict | None:
 
 def plot_iterations(result: IdentifyResult, path: Path) -> None:
     """Every element of F1 and G against the iteration (the paper's Fig. 4)."""
-    from orchestrator.study.report import pyplot
+    from orchestrator.study.report import pyplot, save_figure
 
     plt = pyplot()
 
@@ -114,8 +114,7 @@ def plot_iterations(result: IdentifyResult, path: Path) -> None:
     a2.set_ylabel("G element [1/(kg m²)]")
     fig.suptitle("Algorithm 1: identified F1 and G per iteration (cf. the paper's Fig. 4)")
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def _matrix_md(m, fmt="{:.4f}") -> list[str]:

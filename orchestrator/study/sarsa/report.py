@@ -7,14 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_save_figure, atomic_write
+from orchestrator.cosim.files import atomic_write
 from orchestrator.study.sarsa.options import CHANNELS, ERRORS, PAPER_REDUCTION, RATE_OF
 from orchestrator.study.sarsa.state import Baseline
 
 
 def plot_learning(logs: Sequence[Sequence[Mapping]], baseline: Baseline, path: Path) -> None:
     """Reward and S̄ per channel vs episode, one line per agent."""
-    from orchestrator.study.report import pyplot
+    from orchestrator.study.report import pyplot, save_figure
 
     plt = pyplot()
 
@@ -42,14 +42,13 @@ def plot_learning(logs: Sequence[Sequence[Mapping]], baseline: Baseline, path: P
     axs[0, 0].legend(fontsize=7)
     fig.suptitle("SARSA tuning of the MFISMC (k1, τ): learning curves")
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def plot_fig8(before: Mapping, after: Mapping, noise_before: Mapping, noise_after: Mapping,
               path: Path) -> None:
     """The paper's Fig. 8: MAE per angle and rate, original vs tuned (noise off and on)."""
-    from orchestrator.study.report import pyplot
+    from orchestrator.study.report import pyplot, save_figure
 
     plt = pyplot()
 
@@ -75,8 +74,7 @@ def plot_fig8(before: Mapping, after: Mapping, noise_before: Mapping, noise_afte
         ax.legend(fontsize=7)
     fig.suptitle("MAE of the attitude errors before and after SARSA (cf. the paper's Fig. 8)")
     fig.tight_layout()
-    atomic_save_figure(fig, path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, path, dpi=120)
 
 
 def _fmt_spread(sp: Mapping, k: str) -> str:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.study.report import PAPER_TABLE2
+from orchestrator.study.report import PAPER_TABLE2, save_figure
 from orchestrator.study.sweep.plan import NOMINAL_DRAW
 
 __all__ = ["bootstrap_median", "paired", "percentiles", "write_report"]
@@ -90,8 +90,7 @@ def _boxplot(rows, variants, metric, path: Path) -> None:
     ax.set_title(f"{metric} per variant (whiskers 5-95 %)")
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
+    save_figure(fig, path, dpi=100)
 
 
 def _table2(plan, rows, lines):

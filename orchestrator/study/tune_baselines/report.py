@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_save_figure, atomic_write
+from orchestrator.cosim.files import atomic_write
 
 
 def write_report(out: Path, r: dict) -> None:
@@ -53,7 +53,7 @@ def write_report(out: Path, r: dict) -> None:
 
 def plot_convergence(out: Path, grid: dict, nm: dict) -> None:
     """convergence.png: the best J so far per baseline, grid then Nelder–Mead."""
-    from orchestrator.study.report import pyplot
+    from orchestrator.study.report import pyplot, save_figure
 
     plt = pyplot()
 
@@ -68,5 +68,4 @@ def plot_convergence(out: Path, grid: dict, nm: dict) -> None:
     ax.grid(alpha=0.3, which="both")
     ax.legend()
     fig.tight_layout()
-    atomic_save_figure(fig, out / "convergence.png", dpi=110)
-    plt.close(fig)
+    save_figure(fig, out / "convergence.png", dpi=110)
