@@ -300,7 +300,38 @@ def make_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = make_parser().parse_args(argv)
-    return args.func(args)
+    if args.func is cmd_simulate:  # its own handling: it keeps the part flown
+        return args.func(args)
+    return _run_verb(args)
+
+
+def _run_verb(args) -> int:
+    """Run a verb; the first SIGINT or SIGTERM stops it (docs/cosim.md, Interruptions).
+
+    No FMU is blamed: a flight in this process stops at its next step boundary, a wait
+    on Dask workers ends at once; the executor then cancels what is pending and shuts
+    its cluster down (the workers remove their extracted FMUs). What a verb keeps of the
+    work done is its own (``sweep`` keeps every finished run); the exit status is 130
+    (SIGINT) or 143 (SIGTERM).
+    """
+    from orchestrator.cosim import master
+
+    def second(signum):
+        print(f"quadfmu: {_SIGNAL_NAMES.get(signum, signum)} again: stopped at once",
+              file=sys.stderr)
+
+    with master.interrupt_on_signals(on_second=second) as flag:
+        try:
+            code = args.func(args)
+        except master.Interrupted as e:
+            print(f"quadfmu: {args.verb}: {e}; stopped", file=sys.stderr)
+            return 128 + e.signal
+        if flag.signal and code == 0:  # after the last flight: the work is complete
+            print(f"quadfmu: {args.verb}: interrupted "
+                  f"({_SIGNAL_NAMES.get(flag.signal, flag.signal)}) as it finished",
+                  file=sys.stderr)
+            return 128 + flag.signal
+        return code
 
 
 if __name__ == "__main__":  # pragma: no cover

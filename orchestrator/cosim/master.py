@@ -81,6 +81,8 @@ from orchestrator.cosim.load import load_assembly
 
 __all__ = [
     "CHUNK_ROWS",
+    "PROCESS_STOP",
+    "Interrupted",
     "Outcome",
     "RunOptions",
     "SimulationError",
@@ -88,6 +90,7 @@ __all__ = [
     "check_record_fits",
     "csv_bytes",
     "execute",
+    "interrupt_on_signals",
     "prepare",
     "record_bytes",
     "record_dtype",
@@ -154,6 +157,78 @@ def stop_on_signals(flag: StopFlag, signals=(signal.SIGINT, signal.SIGTERM),
     finally:
         for s, old in previous.items():
             signal.signal(s, old)
+
+
+#: The flag :func:`execute` reads when it is given none. Nothing sets it unless a host
+#: installs :func:`interrupt_on_signals` (the ``quadfmu`` verbs other than ``simulate``).
+PROCESS_STOP = StopFlag()
+
+#: Step loops running now in this process's main thread (see :func:`interrupt_on_signals`).
+_RUNNING = [0]
+
+
+class Interrupted(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an error
+    """A signal stopped the work (see :func:`interrupt_on_signals`).
+
+    A ``BaseException``, like ``KeyboardInterrupt``, so that no ``except Exception``
+    takes it for a failed run. :func:`run` raises it when its run was stopped.
+
+    Attributes
+    ----------
+    signal : int
+        The signal's number.
+    time : float or None
+        Simulation time of the run that was stopped, if one was.
+    result : numpy.ndarray or None
+        The rows that run recorded (:func:`run` only).
+    """
+
+    def __init__(self, signum: int, time: float | None = None, result=None):
+        name = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}.get(signum, str(signum))
+        at = f" at t = {time!r} s" if time is not None else ""
+        super().__init__(f"interrupted ({name}){at}")
+        self.signal = signum
+        self.time = time
+        self.result = result
+
+
+@contextmanager
+def interrupt_on_signals(signals=(signal.SIGINT, signal.SIGTERM),
+                         on_second: Callable[[int], None] | None = None):
+    """Turn the first SIGINT or SIGTERM into :class:`Interrupted`, never inside an FMU.
+
+    For hosts that run many flights (the study verbs): the handler sets
+    :data:`PROCESS_STOP`. When no step loop runs in the main thread it raises
+    :class:`Interrupted` at once (a wait on Dask workers, a report being written); while
+    one runs, raising would put the exception inside an FMU callback (which pythonfmu
+    turns into fmi2Fatal), so the loop stops at its next step boundary, frees its
+    instances and :func:`run` raises :class:`Interrupted`. A second signal ends the
+    process at once as :func:`stop_on_signals` does. :data:`PROCESS_STOP` is cleared
+    and the previous handlers restored on exit.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield PROCESS_STOP
+        return
+
+    def handler(signum, _frame):
+        if PROCESS_STOP.signal:
+            try:
+                if on_second is not None:
+                    on_second(signum)
+                remove_extracted()
+            finally:
+                os._exit(128 + signum)
+        PROCESS_STOP.signal = signum
+        if not _RUNNING[0]:
+            raise Interrupted(signum)
+
+    previous = {s: signal.signal(s, handler) for s in signals}
+    try:
+        yield PROCESS_STOP
+    finally:
+        for s, old in previous.items():
+            signal.signal(s, old)
+        PROCESS_STOP.signal = 0
 
 
 class _Interrupted(Exception):
@@ -292,6 +367,9 @@ def run(
         Before any FMU is instantiated.
     SimulationError
         With ``.result`` holding the rows recorded so far.
+    Interrupted
+        When :data:`PROCESS_STOP` stopped the run (``.result``: the rows recorded): a
+        record that ends early is never returned as if it were whole.
     """
     options = RunOptions(params, t_end, dt, ordering, fmu_dir, record, progress)
     return simulate(prepare(assembly, options), progress=progress)
@@ -664,8 +742,12 @@ class _Where:
 
 
 def simulate(checked: CheckedAssembly, progress: bool = False) -> np.ndarray:
-    """Run a checked assembly and return its record (see :func:`execute`)."""
-    return execute(checked, progress).record
+    """Run a checked assembly and return its whole record (see :func:`execute`); raises
+    :class:`Interrupted` when :data:`PROCESS_STOP` stopped it."""
+    outcome = execute(checked, progress)
+    if outcome.interrupted:
+        raise Interrupted(outcome.interrupted, outcome.ended_at, outcome.record)
+    return outcome.record
 
 
 def record_bytes(checked: CheckedAssembly) -> int:
@@ -748,7 +830,7 @@ def execute(checked: CheckedAssembly, progress: bool = False, stop: StopFlag | N
     stop : StopFlag, optional
         Read once per step: once set, the run stops at the next communication point with
         the rows reached (:attr:`Outcome.interrupted`). No signal handler is installed
-        here (see :func:`stop_on_signals`).
+        here (see :func:`stop_on_signals`). Default: :data:`PROCESS_STOP`.
     sink : callable, optional
         Called with each chunk of the record (a structured array of consecutive rows,
         at most :data:`CHUNK_ROWS`; the interval columns already shifted) as it fills,
@@ -774,9 +856,11 @@ def execute(checked: CheckedAssembly, progress: bool = False, stop: StopFlag | N
         check_record_fits(checked, None, keep=True)
     layout = _Layout(checked)
     layout.sink, layout.keep = sink, keep
-    stop = stop if stop is not None else StopFlag()
+    stop = stop if stop is not None else PROCESS_STOP
     where = _Where(checked.t_start)
     instances: dict[str, FMUInstance] = {}
+    main = threading.current_thread() is threading.main_thread()
+    _RUNNING[0] += main
     try:
         with ExitStack() as stack:
             for comp in checked.assembly.components:
@@ -790,6 +874,8 @@ def execute(checked: CheckedAssembly, progress: bool = False, stop: StopFlag | N
         raise _simulation_error(layout, where.rows, exc, checked.t_start) from exc
     except Exception as exc:
         raise _python_failure(layout, where, checked, exc) from exc
+    finally:
+        _RUNNING[0] -= main
     warnings = tuple(w for inst in instances.values() for w in inst.warnings)
     record = layout.result()
     rows = layout.emitted

@@ -91,6 +91,36 @@ class Outcome:
         return self.error is None
 
 
+def _start_cluster(o: ExecutorOptions):
+    """A LocalCluster of ``o.workers`` processes whose workers never see SIGINT.
+
+    SIGINT is blocked in this thread while the cluster starts: the worker processes (and
+    the event-loop thread their nannies spawn them from) inherit the blocked mask, so a
+    Ctrl-C, which the terminal sends to the whole process group, reaches only this
+    client, which cancels and shuts the cluster down in order instead of having every
+    worker die at once. A SIGINT that arrives meanwhile is kept pending and handled
+    when the start is over (ignoring it, as a ``SIG_IGN`` disposition would, lost it).
+    """
+    import dask
+    from distributed import LocalCluster
+
+    blocked = hasattr(signal, "pthread_sigmask")
+    if blocked:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        # The workers' statistical profiler samples every thread every 10 ms and takes
+        # the GIL each time, which a co-simulation (Python callbacks at every FMI call)
+        # pays for: off on our own workers (the nannies pass this config on).
+        dask.config.set(WORKER_CONFIG)
+        return LocalCluster(
+            n_workers=o.workers or default_workers(), threads_per_worker=1,
+            processes=True, dashboard_address=":0" if o.dashboard else None,
+            silence_logs=logging.ERROR)
+    finally:
+        if blocked:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
 class Executor:
     """A LocalCluster, a scheduler's client, or this process (see the module docstring).
 
@@ -135,31 +165,21 @@ class Executor:
             for plugin in self.plugins:
                 plugin.setup(None)
             return self
-        import dask
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
-        if o.scheduler is not None:
-            self.client = Client(o.scheduler, timeout="30s")
-        else:
-            # The workers ignore SIGINT (the disposition is inherited by the processes
-            # started here): a Ctrl-C reaches this client, which cancels and shuts the
-            # cluster down in order instead of having every worker die at once.
-            previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-            try:
-                # The workers' statistical profiler samples every thread every 10 ms and
-                # takes the GIL each time, which a co-simulation (Python callbacks at every
-                # FMI call) pays for: off on our own workers (the nannies pass this config
-                # on to the worker processes).
-                dask.config.set(WORKER_CONFIG)
-                self.cluster = LocalCluster(
-                    n_workers=o.workers or default_workers(), threads_per_worker=1,
-                    processes=True, dashboard_address=":0" if o.dashboard else None,
-                    silence_logs=logging.ERROR)
-            finally:
-                signal.signal(signal.SIGINT, previous)
-            self.client = Client(self.cluster)
-        for plugin in self.plugins:
-            self.client.register_plugin(plugin)
+        from orchestrator.study.cleanup import RemoveExtracted
+
+        try:
+            if o.scheduler is not None:
+                self.client = Client(o.scheduler, timeout="30s")
+            else:
+                self.cluster = _start_cluster(o)
+                self.client = Client(self.cluster)
+            for plugin in (RemoveExtracted(), *self.plugins):
+                self.client.register_plugin(plugin)
+        except BaseException:  # an interruption or a failure while starting: no leftovers
+            self.close()
+            raise
         return self
 
     def __exit__(self, *exc) -> None:

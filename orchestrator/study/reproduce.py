@@ -27,6 +27,7 @@ import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from orchestrator.cosim import master
 from orchestrator.study.common import REPO, log
 from orchestrator.study.verbs import add_options, option, options_from_args
 
@@ -131,10 +132,28 @@ def steps(out: Path, opts: ReproduceOptions = ReproduceOptions()) -> list[Step]:
 
 
 def _run(argv, cwd: Path, log_path: Path) -> tuple[int, float]:
+    """Run one step in a subprocess; returns (exit status, wall time).
+
+    The step runs in its own session, so a Ctrl-C at the terminal reaches this process
+    only; an interruption (``master.Interrupted``) is passed on to the step as the same
+    signal, once, and the step is waited for, so that it stops as its verb does (keeping
+    what it keeps, removing its extracted FMUs); then the interruption goes on up.
+    """
     t = time.perf_counter()
     with open(log_path, "w") as fh:
-        proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", *argv], cwd=cwd,
-                              stdout=fh, stderr=subprocess.STDOUT, text=True)
+        proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *argv], cwd=cwd,
+                                stdout=fh, stderr=subprocess.STDOUT, text=True,
+                                start_new_session=True)
+        try:
+            proc.wait()
+        except master.Interrupted:
+            proc.send_signal(master.PROCESS_STOP.signal)
+            proc.wait()
+            raise
+        except BaseException:
+            proc.kill()
+            proc.wait()
+            raise
     return proc.returncode, time.perf_counter() - t
 
 
@@ -187,7 +206,16 @@ def reproduce(opts: ReproduceOptions) -> int:
     for st in steps(out, opts):
         folder = out / st.name
         log(f"reproduce: {st.name}: quadfmu {' '.join(st.argv)}")
-        code, wall = _run((*st.argv, "--out", str(folder)), REPO, out / f"{st.name}.log")
+        t_step = time.perf_counter()
+        try:
+            code, wall = _run((*st.argv, "--out", str(folder)), REPO, out / f"{st.name}.log")
+        except master.Interrupted:  # the report says what was done, then the CLI exits
+            done.append((st.name, st.title, "interrupted", time.perf_counter() - t_step,
+                         folder / st.report))
+            _write_report(out, opts, done, time.perf_counter() - t_all)
+            log(f"reproduce: interrupted during {st.name}; {out / 'report.md'} holds the "
+                "steps done")
+            raise
         status = "ok" if code == 0 else f"FAILED (exit {code}, see {st.name}.log)"
         log(f"reproduce: {st.name}: {status}, {wall:.0f} s")
         done.append((st.name, st.title, code, wall, folder / st.report))
@@ -196,6 +224,10 @@ def reproduce(opts: ReproduceOptions) -> int:
     failed = sum(1 for _, _, c, _, _ in done if c)
     log(f"reproduce: wrote {out / 'report.md'} ({total / 60:.1f} min, {failed} failed)")
     return failed
+
+
+def _status(code) -> str:
+    return "ok" if code == 0 else "interrupted" if code == "interrupted" else "FAILED"
 
 
 def _write_report(out: Path, opts: ReproduceOptions, done: list, total: float) -> None:
@@ -213,12 +245,14 @@ def _write_report(out: Path, opts: ReproduceOptions, done: list, total: float) -
         "| step | status | wall [s] |",
         "|---|---|---|",
     ]
-    lines += [f"| {name} | {'ok' if c == 0 else 'FAILED'} | {w:.0f} |"
-              for name, _, c, w, _ in done]
+    lines += [f"| {name} | {_status(c)} | {w:.0f} |" for name, _, c, w, _ in done]
     lines.append("")
-    for name, title, _, _, report in done[1:]:
+    for name, title, c, _, report in done[1:]:
         lines += [f"## {title}", ""]
-        if report is not None and report.exists():
+        if c == "interrupted":
+            lines += [f"(interrupted: what the step kept is in `{name}/`, its log in "
+                      f"`{name}.log`)", ""]
+        elif report is not None and report.exists():
             lines += [_relink(_demote_headings(report.read_text()), name), ""]
         else:
             lines += [f"(no report: the step failed, see `{name}.log`)", ""]

@@ -20,13 +20,15 @@ def fly_all(options: CompareOptions, t_start: float) -> list[dict]:
     executor (results in job order, as flown one by one)."""
     jobs = jobs_for(options)
     log(f"compare: {len(jobs)} flights ({options.scenario}"
-        f"{', noise' if options.noise else ''}) in parallel processes")
+        f"{', noise' if options.noise else ''}); starting the executor")
 
     def progress(done, total, job):
         log(f"  compare {done}/{total}: {job.flight.label} done "
             f"({time.perf_counter() - t_start:.0f} s)")
 
     with Executor(workers=options.workers, scheduler=options.scheduler) as ex:
+        log("compare: flying in this process" if ex.in_process
+            else f"compare: flying on {ex.n_workers()} Dask workers")
         results = ex.map(run_job, jobs, progress=progress)
     for r in results:
         if r["failed"]:

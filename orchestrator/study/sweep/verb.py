@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -115,6 +116,7 @@ def cmd_sweep(args) -> int:
 
 
 def _execute(plan, options, out: Path, resume: bool) -> int:
+    from orchestrator.cosim import master
     from orchestrator.study.executor import Executor
     from orchestrator.study.sweep import journal
     from orchestrator.study.sweep.fmucache import FMUCachePlugin
@@ -162,8 +164,8 @@ def _execute(plan, options, out: Path, resume: bool) -> int:
                     failed += row["status"] != "ok"
                     bar.set_postfix_str(f"done {len(rows)}, failed {failed}", refresh=False)
                     bar.update(1)
-        except KeyboardInterrupt:
-            interrupted = True
+        except (KeyboardInterrupt, master.Interrupted) as exc:  # docs/sweep.md, Interruptions
+            interrupted = getattr(exc, "signal", signal.SIGINT)
         finally:
             if bar is not None:
                 bar.close()
@@ -174,9 +176,9 @@ def _execute(plan, options, out: Path, resume: bool) -> int:
                                     "cancelled": len(todo) - finished})
     n_failed = sum(r["status"] != "ok" for r in final)
     if interrupted:
-        print(f"interrupted: {len(final)} finished, {len(specs) - len(final)} cancelled",
-              file=sys.stderr)
-        return 130
+        print(f"interrupted: {len(final)} finished, {len(specs) - len(final)} cancelled; "
+              f"--resume {out} flies the rest", file=sys.stderr)
+        return 128 + interrupted
     print(f"wrote {out}/runs.csv, runs.parquet, report.md: {len(final)} runs "
           f"({n_failed} failed) in {wall:.1f} s")
     return 0
