@@ -73,7 +73,8 @@ def _resumed(args, out: Path) -> tuple[SarsaOptions, dict]:
 
 def _report(s: dict, cmd: TuneCommand, out: Path) -> None:
     """The verb's lines on stdout."""
-    print(f"wrote {out}/tune.md, tuned.json, summary.json, learning_curve.png, fig8_mae.png")
+    files = ["tune.md", "tuned.json", "summary.json", "learning_curve.png", "fig8_mae.png"]
+    print(f"wrote {out}/" + ", ".join(f for f in files if (out / f).exists()))
     print("tuned " + ", ".join(f"{k} {v:g}" for k, v in s["tuned"]["gains"].items()))
     for c in CHANNELS:
         print(f"{c}/{RATE_OF[c]}: S {s['original']['S'][c]:.4f} -> {s['tuned']['S'][c]:.4f} "
