@@ -164,7 +164,7 @@ def _execute(plan, options, out: Path, resume: bool) -> int:
                     failed += row["status"] != "ok"
                     bar.set_postfix_str(f"done {len(rows)}, failed {failed}", refresh=False)
                     bar.update(1)
-        except (KeyboardInterrupt, master.Interrupted) as exc:  # docs/sweep.md, Interruptions
+        except (KeyboardInterrupt, master.Interrupted) as exc:  # docs/cosim.md, Interruptions
             interrupted = getattr(exc, "signal", signal.SIGINT)
         finally:
             if bar is not None:
