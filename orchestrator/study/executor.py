@@ -31,7 +31,9 @@ from __future__ import annotations
 
 import logging
 import os
+import shutil
 import signal
+import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
@@ -91,8 +93,9 @@ class Outcome:
         return self.error is None
 
 
-def _start_cluster(o: ExecutorOptions):
-    """A LocalCluster of ``o.workers`` processes whose workers never see SIGINT.
+def _start_cluster(o: ExecutorOptions, scratch: str):
+    """A LocalCluster of ``o.workers`` processes whose workers never see SIGINT, with
+    their scratch space in ``scratch`` (a folder of this executor, removed at close).
 
     SIGINT is blocked in this thread while the cluster starts: the worker processes (and
     the event-loop thread their nannies spawn them from) inherit the blocked mask, so a
@@ -112,10 +115,11 @@ def _start_cluster(o: ExecutorOptions):
         # the GIL each time, which a co-simulation (Python callbacks at every FMI call)
         # pays for: off on our own workers (the nannies pass this config on).
         dask.config.set(WORKER_CONFIG)
-        return LocalCluster(
-            n_workers=o.workers or default_workers(), threads_per_worker=1,
-            processes=True, dashboard_address=":0" if o.dashboard else None,
-            silence_logs=logging.ERROR)
+        with dask.config.set({"temporary-directory": scratch}):  # the scheduler's too
+            return LocalCluster(
+                n_workers=o.workers or default_workers(), threads_per_worker=1,
+                processes=True, dashboard_address=":0" if o.dashboard else None,
+                silence_logs=logging.ERROR, local_directory=scratch)
     finally:
         if blocked:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
@@ -140,6 +144,7 @@ class Executor:
         self.plugins = tuple(plugins)
         self.client = None
         self.cluster = None
+        self._scratch: str | None = None
         self._pending: list = []
 
     # -- life cycle -----------------------------------------------------------------
@@ -173,7 +178,8 @@ class Executor:
             if o.scheduler is not None:
                 self.client = Client(o.scheduler, timeout="30s")
             else:
-                self.cluster = _start_cluster(o)
+                self._scratch = tempfile.mkdtemp(prefix="quadfmu-dask-")
+                self.cluster = _start_cluster(o, self._scratch)
                 self.client = Client(self.cluster)
             for plugin in (RemoveExtracted(), *self.plugins):
                 self.client.register_plugin(plugin)
@@ -205,6 +211,9 @@ class Executor:
                 cluster.close(timeout=20)
             except Exception:
                 pass
+        scratch, self._scratch = self._scratch, None
+        if scratch is not None:
+            shutil.rmtree(scratch, ignore_errors=True)
 
     def n_workers(self) -> int:
         """Workers connected now (1 in-process)."""

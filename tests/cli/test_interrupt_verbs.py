@@ -2,8 +2,8 @@
 
 The first signal stops the verb: ``quadfmu: VERB: interrupted (...)`` on stderr, no
 traceback, no FMU blamed (a flight in the verb's own process stops at a step boundary),
-the Dask cluster shut down with no worker left running, no extracted FMU left in the
-temporary folder, exit 130 or 143. A SIGINT that arrives while the LocalCluster starts
+the Dask cluster shut down with no worker left running, nothing left in the temporary
+folder (no extracted FMU, no Dask scratch space), exit 130 or 143. A SIGINT that arrives while the LocalCluster starts
 is not lost (it used to be: the verb then flew to the end). ``sweep`` keeps every run
 that finished.
 """
@@ -63,8 +63,9 @@ class _Verb:
             pytest.fail(f"still running {timeout} s after the signal: {self.stderr[-3000:]}")
 
     def leftovers(self) -> tuple[list[str], list[int]]:
-        """Extracted FMU folders in the TMPDIR, and processes still running with it."""
-        folders = sorted(p.name for p in self.tmp.iterdir() if p.name.startswith("quadfmu_"))
+        """What is left in the TMPDIR (extracted FMUs, Dask's scratch space ...), and the
+        processes still running with it."""
+        folders = sorted(p.name for p in self.tmp.iterdir())
         mark = f"TMPDIR={self.tmp}".encode()
         alive = []
         for _ in range(50):  # the workers exit shortly after their nannies

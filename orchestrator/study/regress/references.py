@@ -158,7 +158,10 @@ def check_all(fmus: dict[str, Path], data_dir: Path = DATA, workdir: Path | None
     from concurrent.futures import ThreadPoolExecutor
 
     manifest = load_manifest(data_dir)
-    base = Path(workdir) if workdir else Path(tempfile.mkdtemp(prefix="quadfmu-regress-"))
+    if workdir is None:  # the workers' files live as long as the check
+        with tempfile.TemporaryDirectory(prefix="quadfmu-regress-") as tmp:
+            return check_all(fmus, data_dir, Path(tmp), workers, python, names)
+    base = Path(workdir)
 
     def one(name: str) -> str | None:
         if name not in fmus:
@@ -263,17 +266,18 @@ def update(fmu_dir: Path, data_dir: Path = DATA, paper: Path | None = None,
         manifest["fmus"][name] = {"run": CASES[name][0], "component": comp, "params": params,
                                   "inputs": names, "outputs": outputs, "rtol": RTOL,
                                   "atol": ATOL}
-    base = Path(tempfile.mkdtemp(prefix="quadfmu-regress-"))
+    with tempfile.TemporaryDirectory(prefix="quadfmu-regress-") as tmp:  # workers' files
 
-    def one(name: str):
-        res = run_alone(job_for(name, fmu_dir / f"{name}.fmu", manifest, data_dir), base / name)
-        rows = np.rint(np.arange(0, n + 1, STRIDE)).astype(int)
-        write_csv(data_dir / f"{name}_ref.csv", manifest["fmus"][name]["outputs"],
-                  np.column_stack([res["time"][rows], res["y"][rows]]))
-        return name
+        def one(name: str):
+            res = run_alone(job_for(name, fmu_dir / f"{name}.fmu", manifest, data_dir),
+                            Path(tmp) / name)
+            rows = np.rint(np.arange(0, n + 1, STRIDE)).astype(int)
+            write_csv(data_dir / f"{name}_ref.csv", manifest["fmus"][name]["outputs"],
+                      np.column_stack([res["time"][rows], res["y"][rows]]))
+            return name
 
-    with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
-        for name in pool.map(one, list(CASES)):
-            log(f"regress: wrote {name}_in.csv, {name}_ref.csv")
+        with ThreadPoolExecutor(max_workers=max(1, workers)) as pool:
+            for name in pool.map(one, list(CASES)):
+                log(f"regress: wrote {name}_in.csv, {name}_ref.csv")
     atomic_write(data_dir / MANIFEST, json.dumps(manifest, indent=1) + "\n")
     return manifest
