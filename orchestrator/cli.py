@@ -317,6 +317,9 @@ def _run_verb(args) -> int:
     from orchestrator.cosim import master
 
     def second(signum):
+        from orchestrator.study.executor import remove_scratch
+
+        remove_scratch()
         print(f"quadfmu: {_SIGNAL_NAMES.get(signum, signum)} again: stopped at once",
               file=sys.stderr)
 

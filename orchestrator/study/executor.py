@@ -37,7 +37,7 @@ import tempfile
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
-__all__ = ["Executor", "ExecutorOptions", "Outcome", "default_workers"]
+__all__ = ["Executor", "ExecutorOptions", "Outcome", "default_workers", "remove_scratch"]
 
 
 #: Dask configuration of the LocalCluster's workers (see :meth:`Executor.__enter__`)
@@ -91,6 +91,18 @@ class Outcome:
     @property
     def ok(self) -> bool:
         return self.error is None
+
+
+#: The scratch folders of the LocalClusters open in this process.
+_SCRATCH: set[str] = set()
+
+
+def remove_scratch() -> None:
+    """Remove the scratch folders of every LocalCluster still open (for a host that ends
+    the process at once, e.g. on a second Ctrl-C, without closing its executors)."""
+    for folder in list(_SCRATCH):
+        shutil.rmtree(folder, ignore_errors=True)
+        _SCRATCH.discard(folder)
 
 
 def _start_cluster(o: ExecutorOptions, scratch: str):
@@ -179,6 +191,7 @@ class Executor:
                 self.client = Client(o.scheduler, timeout="30s")
             else:
                 self._scratch = tempfile.mkdtemp(prefix="quadfmu-dask-")
+                _SCRATCH.add(self._scratch)
                 self.cluster = _start_cluster(o, self._scratch)
                 self.client = Client(self.cluster)
             for plugin in (RemoveExtracted(), *self.plugins):
@@ -214,6 +227,7 @@ class Executor:
         scratch, self._scratch = self._scratch, None
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
+            _SCRATCH.discard(scratch)
 
     def n_workers(self) -> int:
         """Workers connected now (1 in-process)."""

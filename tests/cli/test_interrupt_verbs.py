@@ -149,3 +149,23 @@ def test_sweep_in_process_keeps_the_finished_runs(tmp_path):
     assert "**Interrupted**" in (out / "report.md").read_text()
     folders, alive = verb.leftovers()
     assert folders == [] and alive == []
+
+
+@pytest.mark.slow
+def test_second_sigterm_ends_at_once(tmp_path):
+    """The second signal ends the verb at once, without a traceback, after removing the
+    cluster's scratch folder; no worker outlives it. (A worker busy in a flight may not
+    have removed its extracted FMUs yet: ending at once is what was asked.)"""
+    verb = _Verb(tmp_path, "compare", "--workers", "2", "--out", str(tmp_path / "out"))
+    verb.wait_for(r"flying on 2 Dask workers")
+    time.sleep(2.0)
+    verb.proc.send_signal(signal.SIGTERM)
+    time.sleep(0.2)
+    code = verb.stop(signal.SIGTERM, timeout=60)
+    err = verb.stderr
+    assert code == 143, err[-3000:]
+    assert "quadfmu: SIGTERM again: stopped at once" in err
+    assert "Traceback" not in err, err[-3000:]
+    left, alive = verb.leftovers()
+    assert alive == [], f"processes still running: {alive}"
+    assert not [name for name in left if not name.startswith("quadfmu_")], left
