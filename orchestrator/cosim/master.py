@@ -124,7 +124,6 @@ class StopFlag:
         return bool(self.signal)
 
 
-@contextmanager
 def stop_on_signals(flag: StopFlag, signals=(signal.SIGINT, signal.SIGTERM),
                     on_second: Callable[[int], None] | None = None):
     """Install handlers that set ``flag`` on the first SIGINT or SIGTERM (a host's choice;
@@ -137,6 +136,14 @@ def stop_on_signals(flag: StopFlag, signals=(signal.SIGINT, signal.SIGTERM),
     are removed, and ``os._exit(128 + signum)``, with no traceback. Outside the main
     thread nothing is installed. The previous handlers are restored on exit.
     """
+    return _signal_handlers(flag, signals, on_second)
+
+
+@contextmanager
+def _signal_handlers(flag: StopFlag, signals, on_second, after_first=None):
+    """Handlers of ``signals`` in the main thread: the first sets ``flag`` (then calls
+    ``after_first(signum)``), a second calls ``on_second``, removes the extracted FMUs and
+    ends the process; the previous handlers are restored on exit."""
     if threading.current_thread() is not threading.main_thread():
         yield flag
         return
@@ -150,6 +157,8 @@ def stop_on_signals(flag: StopFlag, signals=(signal.SIGINT, signal.SIGTERM),
             finally:
                 os._exit(128 + signum)
         flag.signal = signum
+        if after_first is not None:
+            after_first(signum)
 
     previous = {s: signal.signal(s, handler) for s in signals}
     try:
@@ -206,28 +215,14 @@ def interrupt_on_signals(signals=(signal.SIGINT, signal.SIGTERM),
     process at once as :func:`stop_on_signals` does. :data:`PROCESS_STOP` is cleared
     and the previous handlers restored on exit.
     """
-    if threading.current_thread() is not threading.main_thread():
-        yield PROCESS_STOP
-        return
-
-    def handler(signum, _frame):
-        if PROCESS_STOP.signal:
-            try:
-                if on_second is not None:
-                    on_second(signum)
-                remove_extracted()
-            finally:
-                os._exit(128 + signum)
-        PROCESS_STOP.signal = signum
+    def raise_unless_running(signum):
         if not _RUNNING[0]:
             raise Interrupted(signum)
 
-    previous = {s: signal.signal(s, handler) for s in signals}
     try:
-        yield PROCESS_STOP
+        with _signal_handlers(PROCESS_STOP, signals, on_second, raise_unless_running):
+            yield PROCESS_STOP
     finally:
-        for s, old in previous.items():
-            signal.signal(s, old)
         PROCESS_STOP.signal = 0
 
 
