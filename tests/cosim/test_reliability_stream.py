@@ -1,8 +1,10 @@
 """The record streams in chunks (docs/cosim.md, Streaming): chunk boundaries change
-nothing, the CSV stream writes what write_csv writes, a record too large is refused."""
+nothing, the CSV stream writes what write_csv writes, a record too large is refused; a
+run stops at a step boundary on its flag (docs/cosim.md, Interruptions)."""
 
 from __future__ import annotations
 
+import signal
 import sys
 from pathlib import Path
 
@@ -87,3 +89,33 @@ def test_a_10_gb_record_is_refused_before_instantiation(fmus, tmp_path, monkeypa
         master.execute(checked)
     with pytest.raises(AssemblyError, match=r"GiB of result.csv, more than the .* free"):
         master.check_record_fits(checked, tmp_path, keep=False)
+
+
+def test_interrupt_on_signals_inside_a_run_stops_at_a_step_boundary(fmus, monkeypatch):
+    """A signal while a step loop runs (raised here from the sink, in the main thread
+    between two chunks) only sets PROCESS_STOP: the loop stops at its next step, the
+    instances are freed, and run() raises Interrupted with the rows recorded; no FMU
+    status is involved. Outside a run the same handler raises at once."""
+    monkeypatch.setattr(master, "CHUNK_ROWS", 7)
+    checked = master.prepare(_chain(fmus), master.RunOptions())
+    before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    sent = []
+
+    def sink(chunk):
+        if not sent:
+            sent.append(len(chunk))
+            signal.raise_signal(signal.SIGTERM)
+
+    with master.interrupt_on_signals() as flag:
+        outcome = master.execute(checked, sink=sink)
+        assert flag.signal == signal.SIGTERM and outcome.interrupted == signal.SIGTERM
+        assert 7 <= len(outcome.record) < 51 and outcome.ended_at < 0.05
+        with pytest.raises(master.Interrupted, match=r"interrupted \(SIGTERM\) at t = 0.0 s") \
+                as caught:
+            master.run(_chain(fmus))  # the flag is still set: stops before the first step
+        assert caught.value.signal == signal.SIGTERM and len(caught.value.result) == 1
+    assert master.PROCESS_STOP.signal == 0  # cleared on exit
+    with master.interrupt_on_signals(), pytest.raises(master.Interrupted) as now:
+        signal.raise_signal(signal.SIGINT)
+    assert now.value.signal == signal.SIGINT and now.value.time is None
+    assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
