@@ -171,7 +171,7 @@ def _run_simulation(checked, out: Path, flag, tees: list):
         outcome, failed = None, e
     finally:
         stream.close()
-    return tee.record(), every, tee.rows, outcome, failed
+    return tee.record(), every, stream.rows, outcome, failed
 
 
 def _run_info(args, checked, wall, outcome, failed) -> dict:
@@ -199,7 +199,19 @@ def cmd_simulate(args) -> int:
               file=sys.stderr)
 
     with master.stop_on_signals(flag, on_second=second):
-        return _simulate(args, flag, tees)
+        try:
+            return _simulate(args, flag, tees)
+        except OSError as e:
+            return _write_failure("simulate", e)
+
+
+def _write_failure(verb: str, e: OSError) -> int:
+    """A file the verb writes could not be written (a full disk, a file size limit, a
+    folder made read-only meanwhile): the reason and the file, no traceback, exit 1."""
+    where = f" ({e.filename})" if e.filename else ""
+    print(f"quadfmu: {verb}: cannot write{where}: {e.strerror or e}; what was written "
+          "before stays", file=sys.stderr)
+    return 1
 
 
 def _interrupted(flag, at) -> int:
@@ -329,6 +341,8 @@ def _run_verb(args) -> int:
         except master.Interrupted as e:
             print(f"quadfmu: {args.verb}: {e}; stopped", file=sys.stderr)
             return 128 + e.signal
+        except OSError as e:
+            return _write_failure(args.verb, e)
         if flag.signal and code == 0:  # after the last flight: the work is complete
             print(f"quadfmu: {args.verb}: interrupted "
                   f"({_SIGNAL_NAMES.get(flag.signal, flag.signal)}) as it finished",

@@ -226,6 +226,15 @@ def interrupt_on_signals(signals=(signal.SIGINT, signal.SIGTERM),
         PROCESS_STOP.signal = 0
 
 
+class _SinkFailure(Exception):
+    """The sink raised on the chunk whose first row is at ``time``."""
+
+    def __init__(self, exc: Exception, time: float):
+        super().__init__(str(exc))
+        self.exc = exc
+        self.time = time
+
+
 class _Interrupted(Exception):
     """The stop flag was seen at a step boundary (row ``k`` taken)."""
 
@@ -547,7 +556,10 @@ class _Layout:
             chunk = self._typed_chunk(rec, self.typed_rows[:n])
         self.emitted += n
         if self.sink is not None:
-            self.sink(chunk)
+            try:
+                self.sink(chunk)
+            except Exception as exc:  # a full disk, a closed file: not the FMUs' doing
+                raise _SinkFailure(exc, float(chunk["time"][0])) from exc
         if self.keep:
             self.chunks.append(chunk)
 
@@ -867,6 +879,8 @@ def execute(checked: CheckedAssembly, progress: bool = False, stop: StopFlag | N
             layout.finish(where.rows)
     except FMUError as exc:
         raise _simulation_error(layout, where.rows, exc, checked.t_start) from exc
+    except _SinkFailure as exc:
+        raise _sink_failure(layout, where, exc) from exc.exc
     except Exception as exc:
         raise _python_failure(layout, where, checked, exc) from exc
     finally:
@@ -1116,6 +1130,14 @@ def _python_failure(layout: _Layout, where: _Where, checked: CheckedAssembly,
                              time, None, reason)
     return SimulationError(message, _finished(layout, where.rows), where.component,
                            where.call, time, None, reason)
+
+
+def _sink_failure(layout: _Layout, where: _Where, exc: _SinkFailure) -> SimulationError:
+    reason = f"{type(exc.exc).__name__}: {exc.exc}"
+    message = (f"the record's sink failed on the chunk of rows that starts at "
+               f"t = {exc.time!r} s, and the run ended: {reason}")
+    return SimulationError(message, _finished(layout, where.rows), None, "sink", exc.time,
+                           None, reason)
 
 
 def _simulation_error(

@@ -172,8 +172,11 @@ class CSVStream:
     """Write a record to CSV chunk by chunk as a run goes (same format as :func:`write_csv`).
 
     The header is written when the stream is opened; each :meth:`write` appends whole
-    lines, a few dozen rows at a time, and flushes, so the file holds complete, parseable
-    rows whenever Python code runs (a signal handler too). Memory is a few rows' text.
+    lines, a few dozen rows at a time, straight to the file (no buffer), so the file holds
+    complete, parseable rows whenever Python code runs (a signal handler too). Memory is
+    a few rows' text. A write that fails (a full disk, a file size limit) cuts the file
+    back to the end of the last piece of rows written whole, then raises: the file keeps
+    the :attr:`rows` rows counted and nothing else.
 
     Parameters
     ----------
@@ -189,26 +192,44 @@ class CSVStream:
         self.path = Path(path)
         self.names = tuple(names)
         self.rows = 0
-        self._handle = open(self.path, "wb")  # noqa: SIM115
-        self._handle.write(_header(self.names).encode("utf-8"))
-        self._handle.flush()
+        self._handle = open(self.path, "wb", buffering=0)  # noqa: SIM115
+        self._whole = 0  # bytes of the header and of the rows written whole
+        self._append(_header(self.names).encode("utf-8"))
+        self._whole = self._handle.tell()
 
     def write(self, chunk: np.ndarray) -> None:
         """Append the rows of a structured chunk (its fields the stream's names)."""
         if chunk.dtype.names != self.names:
             raise ValueError(f"{self.path}: chunk fields differ from the header")
-        _write_lines(self._handle.write, chunk)
-        self._handle.flush()
-        self.rows += len(chunk)
+        for i in range(0, len(chunk), _PIECE):
+            piece = chunk[i:i + _PIECE]
+            self._append(_lines(piece).encode("utf-8"))
+            self._whole = self._handle.tell()
+            self.rows += len(piece)
 
     __call__ = write
 
+    def _append(self, data: bytes) -> None:
+        view = memoryview(data)
+        try:
+            while view:
+                view = view[self._handle.write(view):]
+        except OSError:
+            try:  # a device file (/dev/full) cannot be cut: the error stays the write's
+                os.ftruncate(self._handle.fileno(), self._whole)
+                self._handle.seek(self._whole)
+            except OSError:
+                pass
+            raise
+
     def close(self) -> Path:
-        """Flush, fsync and close (idempotent); the file is readable as it stands."""
+        """fsync and close (idempotent); the file is readable as it stands."""
         handle = self._handle
         if not handle.closed:
-            handle.flush()
-            os.fsync(handle.fileno())
+            try:
+                os.fsync(handle.fileno())
+            except OSError:  # the rows are in the file; a device that cannot sync
+                pass
             handle.close()
             os.chmod(self.path, 0o644)
         return self.path

@@ -4,9 +4,12 @@ message that names the file or flag, the variable, the value and the rule."""
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from orchestrator import cli
@@ -176,3 +179,56 @@ def test_duplicate_value_reference_is_refused(tmp_path, capsys):
                 data = text.encode()
             zout.writestr(item, data)
     refused(capsys, ["info", str(path)], r"value reference \d+ to 'x' \(output\), 'y'")
+
+
+def _limited(limit: int):
+    def apply():
+        import resource
+
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+    return apply
+
+
+@pytest.mark.skipif(not (REPO / "fmus" / "QuadrotorPlant.fmu").exists(), reason="fmus/ not built")
+def test_a_write_that_fails_mid_run_keeps_whole_rows(tmp_path):
+    """result.csv meets a 1 MB file size limit (as a full disk would stop it): the CLI
+    says the record's sink failed and why, without a traceback, exit 1; result.csv is cut
+    back to whole rows (it used to end inside a row) and metrics.json counts them."""
+    import json
+
+    from orchestrator.cosim.record import read_csv
+
+    out = tmp_path / "out"
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "simulate", "--t-end",
+                           "3", "--out", str(out)], cwd=REPO, capture_output=True, text=True,
+                          preexec_fn=_limited(1_000_000), timeout=300)
+    assert proc.returncode == 1, proc.stderr[-3000:]
+    assert "Traceback" not in proc.stderr
+    assert "the record's sink failed" in proc.stderr and "File too large" in proc.stderr
+    size = (out / "result.csv").stat().st_size
+    assert 500_000 < size <= 1_000_000
+    assert (out / "result.csv").read_bytes().endswith(b"\n")
+    rec = read_csv(out / "result.csv")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["n_rows_written"] == len(rec) > 400
+    np.testing.assert_allclose(np.diff(rec["time"]), 1e-3, rtol=1e-9)
+
+
+@pytest.mark.skipif(not (REPO / "fmus" / "QuadrotorPlant.fmu").exists(), reason="fmus/ not built")
+def test_a_report_that_cannot_be_written_is_a_message(tmp_path, monkeypatch, capsys):
+    """A full disk while the report is written (provoked here by making our own report
+    writer raise ENOSPC): the CLI names the file and the reason, exit 1, no traceback;
+    result.csv, streamed before, stays whole."""
+    from orchestrator.study import report
+
+    out = tmp_path / "out"
+
+    def full(rec, folder, info, plan=None):
+        raise OSError(28, "No space left on device", str(folder / "signals.png"))
+
+    monkeypatch.setattr(report, "simulate_report", full)
+    code = cli.main(["simulate", "--t-end", "0.05", "--out", str(out)])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert f"cannot write ({out / 'signals.png'}): No space left on device" in err
+    assert len((out / "result.csv").read_text().splitlines()) == 52
