@@ -206,11 +206,12 @@ def cmd_simulate(args) -> int:
 
 
 def _write_failure(verb: str, e: OSError) -> int:
-    """A file the verb writes could not be written (a full disk, a file size limit, a
-    folder made read-only meanwhile): the reason and the file, no traceback, exit 1."""
-    where = f" ({e.filename})" if e.filename else ""
-    print(f"quadfmu: {verb}: cannot write{where}: {e.strerror or e}; what was written "
-          "before stays", file=sys.stderr)
+    """The system refused the verb something during its work (a full disk, a file size
+    limit, a folder made read-only meanwhile, a scheduler out of reach): the reason and
+    the file, no traceback, exit 1. Bad input is refused before the work starts (exit 2)."""
+    where = f": {e.filename}" if e.filename else ""
+    print(f"quadfmu: {verb}: {e.strerror or e}{where}; what was written before stays",
+          file=sys.stderr)
     return 1
 
 

@@ -188,7 +188,11 @@ class Executor:
 
         try:
             if o.scheduler is not None:
-                self.client = Client(o.scheduler, timeout="30s")
+                try:
+                    self.client = Client(o.scheduler, timeout="30s")
+                except OSError as e:  # distributed's connection timeouts are OSErrors
+                    raise ConnectionError(f"cannot connect to the Dask scheduler at "
+                                          f"{o.scheduler}: {e}") from e
             else:
                 self._scratch = tempfile.mkdtemp(prefix="quadfmu-dask-")
                 _SCRATCH.add(self._scratch)

@@ -230,5 +230,5 @@ def test_a_report_that_cannot_be_written_is_a_message(tmp_path, monkeypatch, cap
     code = cli.main(["simulate", "--t-end", "0.05", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 1
-    assert f"cannot write ({out / 'signals.png'}): No space left on device" in err
+    assert f"quadfmu: simulate: No space left on device: {out / 'signals.png'}" in err
     assert len((out / "result.csv").read_text().splitlines()) == 52

@@ -3,9 +3,9 @@
 The first signal stops the verb: ``quadfmu: VERB: interrupted (...)`` on stderr, no
 traceback, no FMU blamed (a flight in the verb's own process stops at a step boundary),
 the Dask cluster shut down with no worker left running, nothing left in the temporary
-folder (no extracted FMU, no Dask scratch space), exit 130 or 143. A SIGINT that arrives while the LocalCluster starts
-is not lost (it used to be: the verb then flew to the end). ``sweep`` keeps every run
-that finished.
+folder (no extracted FMU, no Dask scratch space), exit 130 or 143. A SIGINT that arrives
+while the LocalCluster starts is not lost (it used to be: the verb then flew to the end).
+``sweep`` keeps every run that finished.
 """
 
 from __future__ import annotations

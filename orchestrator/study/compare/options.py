@@ -12,6 +12,7 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
 from orchestrator.study.common import PAPER_ASSEMBLY, PAPER_NOISE_STD, Flight
+from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.verbs import option
 
 SCENARIOS = ("nominal", "mass-20")
@@ -109,6 +110,7 @@ class CompareOptions:
                                         "(tcp://HOST:PORT) instead of local processes")
 
     def __post_init__(self):
+        ExecutorOptions(workers=self.workers, scheduler=self.scheduler)  # checks both
         if self.scenario not in SCENARIOS:
             raise ValueError(f"scenario={self.scenario!r}: choose one of {', '.join(SCENARIOS)}")
         if self.seeds < 1 or self.plot_every < 1:

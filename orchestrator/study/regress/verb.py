@@ -16,6 +16,8 @@ def cmd_regress(args) -> int:
 
     fmu_dir = Path(args.fmu_dir) if args.fmu_dir else FMU_DIR
     data_dir = Path(args.data) if args.data else DATA
+    if args.workers < 1:
+        return usage_error(f"--workers {args.workers}: must be an integer >= 1")
     if args.update:
         manifest = update(fmu_dir, data_dir, workers=args.workers)
         size = sum(f.stat().st_size for f in data_dir.glob("*.csv"))

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 from orchestrator.study.common import REPO
+from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.verbs import option
 
 #: the committed gains file (read by the baseline laws)
@@ -170,6 +171,7 @@ class TuneOptions:
                                         "(tcp://HOST:PORT) instead of local processes")
 
     def __post_init__(self):
+        ExecutorOptions(workers=self.workers, scheduler=self.scheduler)  # checks both
         for law in self.laws:
             if law not in KNOBS:
                 raise ValueError(f"unknown baseline {law!r}: choose from {', '.join(LAWS)}")
