@@ -232,3 +232,29 @@ def test_a_report_that_cannot_be_written_is_a_message(tmp_path, monkeypatch, cap
     assert code == 1
     assert f"quadfmu: simulate: No space left on device: {out / 'signals.png'}" in err
     assert len((out / "result.csv").read_text().splitlines()) == 52
+
+
+@pytest.mark.parametrize("argv, pattern", [
+    (["compare", "--workers", "-1"], r"workers = -1: must be an integer >= 1"),
+    (["compare", "--scheduler", "nonsense"], r"scheduler = 'nonsense': must be an address"),
+    (["tune-baselines", "--workers", "0"], r"workers = 0: must be an integer >= 1"),
+    (["identify", "--workers", "0"], r"workers = 0: must be an integer >= 1"),
+    (["tune", "--workers", "-2"], r"workers = -2: must be an integer >= 1"),
+    (["regress", "--workers", "0"], r"--workers 0: must be an integer >= 1"),
+])
+def test_executor_flags_are_checked_before_any_work(tmp_path, capsys, no_run, argv, pattern):
+    out = [] if argv[0] == "regress" else ["--out", str(tmp_path / "out")]
+    refused(capsys, [*argv, *out], pattern)
+
+
+@pytest.mark.slow
+def test_an_unreachable_scheduler_is_named(tmp_path):
+    """Nothing listens on port 9 of this machine: after the client's 30 s the verb says
+    it cannot connect to the scheduler (it used to read as a failed write), exit 1."""
+    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "compare", "--t-end", "1",
+                           "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o")],
+                          cwd=REPO, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    assert "quadfmu: compare: cannot connect to the Dask scheduler at tcp://127.0.0.1:9" \
+        in proc.stderr
