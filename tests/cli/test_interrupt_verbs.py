@@ -169,3 +169,31 @@ def test_second_sigterm_ends_at_once(tmp_path):
     left, alive = verb.leftovers()
     assert alive == [], f"processes still running: {alive}"
     assert not [name for name in left if not name.startswith("quadfmu_")], left
+
+
+@pytest.mark.slow
+def test_reproduce_passes_the_signal_to_its_step(tmp_path):
+    """SIGTERM to ``reproduce`` alone (its steps run in sessions of their own): the step
+    it runs gets the signal once and stops as its verb does; the report lists the steps
+    done and the interrupted one; nothing is left running or in the temporary folder."""
+    import json
+
+    out = tmp_path / "out"
+    verb = _Verb(tmp_path, "reproduce", "--out", str(out), "--t-end", "3", "--seeds", "1",
+                 "--refly", "2", "--study-runs", "1")
+    verb.wait_for(r"reproduce: paper: quadfmu simulate")
+    log_path = out / "paper.log"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # the step's run has started (its progress bar)
+        if log_path.exists() and "step/s" in log_path.read_text():
+            break
+        time.sleep(0.02)
+    code = verb.stop(signal.SIGTERM)
+    err = _assert_clean_stop(verb, code, "SIGTERM", 143)
+    assert "interrupted during paper" in err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["build"]["exit"] == 0 and summary["paper"]["exit"] == "interrupted"
+    assert "| paper | interrupted |" in (out / "report.md").read_text()
+    log = log_path.read_text()
+    assert "Traceback" not in log
+    assert "quadfmu: interrupted (SIGTERM) at t = " in log  # the step stopped itself
