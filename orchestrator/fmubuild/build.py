@@ -32,6 +32,7 @@ from pathlib import Path
 
 from fmu_base import bundle
 from fmu_base.ports import expand
+from orchestrator.cosim.files import atomic_write
 from orchestrator.fmubuild.catalogue import FMUS, FmuSpec
 
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
@@ -162,9 +163,7 @@ def repack(raw: Path, dest: Path, md: bytes) -> None:
             zi.external_attr = 0o644 << 16
             zi.create_system = 3
             z.writestr(zi, entries[name], compresslevel=9)
-    tmp = dest.with_suffix(".fmu.tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(dest)
+    atomic_write(dest, buf.getvalue())  # an interrupted build leaves no partial file
 
 
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
