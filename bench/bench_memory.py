@@ -9,7 +9,6 @@ after 10 cycles and at the end.
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import tempfile
@@ -27,14 +26,31 @@ def _rss_mb() -> float:
     return float("nan")
 
 
+#: ``python -c PEAK_LAUNCHER ARGS`` runs ``quadfmu ARGS`` and prints its own peak RSS
+#: (``VmHWM kB``) last on stderr. The child's high-water mark is read, not ``wait4``'s
+#: ``ru_maxrss``: Linux folds the RSS a child had before ``exec`` into that figure, and a
+#: child forked from a pytest worker starts as large as the worker (389 MB measured in the
+#: suite for a run whose own peak was about 160 MB). tests/cosim/test_memory.py uses it.
+PEAK_LAUNCHER = """
+import atexit, runpy, sys
+def peak():
+    with open("/proc/self/status") as f:
+        kb = next(line.split()[1] for line in f if line.startswith("VmHWM:"))
+    print("VmHWM", kb, file=sys.stderr)
+atexit.register(peak)
+sys.argv = ["quadfmu", *sys.argv[1:]]
+runpy.run_module("orchestrator.cli", run_name="__main__")
+"""
+
+
 def run(t_end: float) -> None:
     out = Path(tempfile.mkdtemp(prefix="bench_memory_"))
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "simulate", "--t-end",
-                           repr(t_end), "--out", str(out)], cwd=REPO,
-                          stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.run([sys.executable, "-c", PEAK_LAUNCHER, "simulate", "--t-end", repr(t_end),
+                           "--out", str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
+                          stderr=subprocess.PIPE, text=True)
     wall = time.perf_counter() - t0
-    peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    peak = int(proc.stderr.rsplit("VmHWM", 1)[1].split()[0]) / 1024
     size = (out / "result.csv").stat().st_size / 2**20
     print(f"simulate --t-end {t_end:g}: exit {proc.returncode}, peak RSS {peak:.0f} MB, "
           f"result.csv {size:.0f} MB, wall {wall:.1f} s")

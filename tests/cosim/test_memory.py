@@ -170,29 +170,16 @@ def test_report_record_is_allocated_once_and_capped(t_end):
     assert_array_equal(tee.record()["time"], np.arange(0, done, every))
 
 
-#: Runs ``quadfmu ARGS`` in this fresh process and prints its peak RSS (VmHWM, kB) last on
-#: stderr. The child's own high-water mark is read, not ``wait4``'s ``ru_maxrss``: Linux
-#: folds the RSS a child had before ``exec`` into that figure, and a child forked from a
-#: pytest worker starts as large as the worker (389 MB measured in the suite).
-_PEAK = """
-import atexit, runpy, sys
-def peak():
-    with open("/proc/self/status") as f:
-        kb = next(line.split()[1] for line in f if line.startswith("VmHWM:"))
-    print("VmHWM", kb, file=sys.stderr)
-atexit.register(peak)
-sys.argv = ["quadfmu", *sys.argv[1:]]
-runpy.run_module("orchestrator.cli", run_name="__main__")
-"""
-
-
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_FMUS, reason="fmus/ not built")
 def test_peak_memory_of_a_150s_run(tmp_path):
     """``quadfmu simulate --t-end 150`` (150,001 rows, 167 MB of CSV): peak RSS under
     the issue's 300 MB (measured: 160-170 MB; a 1,000 s run 182-185 MB)."""
     out = tmp_path / "out"
-    proc = subprocess.run([sys.executable, "-c", _PEAK, "simulate", "--t-end", "150",
+    sys.path.insert(0, str(REPO / "bench"))
+    from bench_memory import PEAK_LAUNCHER  # the child's own VmHWM, not wait4's figure
+
+    proc = subprocess.run([sys.executable, "-c", PEAK_LAUNCHER, "simulate", "--t-end", "150",
                            "--out", str(out)], cwd=REPO, stdout=subprocess.DEVNULL,
                           stderr=subprocess.PIPE, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-2000:]
