@@ -331,7 +331,9 @@ def _run_verb(args) -> int:
 
     def second(signum):
         from orchestrator.study.executor import remove_scratch
+        from orchestrator.study.verbs import pass_on
 
+        pass_on(signum)  # a step of reproduce ends at once too
         remove_scratch()
         print(f"quadfmu: {_SIGNAL_NAMES.get(signum, signum)} again: stopped at once",
               file=sys.stderr)

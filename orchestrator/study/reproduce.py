@@ -29,7 +29,7 @@ from pathlib import Path
 
 from orchestrator.cosim import master
 from orchestrator.study.common import REPO, log
-from orchestrator.study.verbs import add_options, option, options_from_args
+from orchestrator.study.verbs import CHILDREN, add_options, option, options_from_args
 
 #: the robustness study whose reduced version the main job runs (docs/sweep.md)
 STUDY = REPO / "studies" / "robust_table2.toml"
@@ -144,6 +144,7 @@ def _run(argv, cwd: Path, log_path: Path) -> tuple[int, float]:
         proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *argv], cwd=cwd,
                                 stdout=fh, stderr=subprocess.STDOUT, text=True,
                                 start_new_session=True)
+        CHILDREN.add(proc)  # a second signal reaches it too (verbs.pass_on)
         try:
             proc.wait()
         except master.Interrupted:
@@ -154,6 +155,8 @@ def _run(argv, cwd: Path, log_path: Path) -> tuple[int, float]:
             proc.kill()
             proc.wait()
             raise
+        finally:
+            CHILDREN.discard(proc)
     return proc.returncode, time.perf_counter() - t
 
 

@@ -32,6 +32,22 @@ def new_out_dir(base: Path, stem: str) -> Path:
     return d
 
 
+#: Subprocesses a verb runs in sessions of their own (``reproduce``'s steps): a terminal's
+#: signals do not reach them, so the CLI passes a second signal on to them before it ends
+#: at once (:func:`pass_on`); the first one the verb passes on itself.
+CHILDREN: set = set()
+
+
+def pass_on(signum: int) -> None:
+    """Send ``signum`` to every subprocess in :data:`CHILDREN` still running."""
+    for child in list(CHILDREN):
+        if child.poll() is None:
+            try:
+                child.send_signal(signum)
+            except OSError:
+                pass
+
+
 def usage_error(msg: str) -> int:
     """Print ``quadfmu: error: MSG`` on stderr; returns the exit code of a usage error (2)."""
     print(f"quadfmu: error: {msg}", file=sys.stderr)

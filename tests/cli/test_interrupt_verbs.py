@@ -171,13 +171,7 @@ def test_second_sigterm_ends_at_once(tmp_path):
     assert not [name for name in left if not name.startswith("quadfmu_")], left
 
 
-@pytest.mark.slow
-def test_reproduce_passes_the_signal_to_its_step(tmp_path):
-    """SIGTERM to ``reproduce`` alone (its steps run in sessions of their own): the step
-    it runs gets the signal once and stops as its verb does; the report lists the steps
-    done and the interrupted one; nothing is left running or in the temporary folder."""
-    import json
-
+def _reproduce_in_its_first_flight(tmp_path: Path) -> tuple[_Verb, Path]:
     out = tmp_path / "out"
     verb = _Verb(tmp_path, "reproduce", "--out", str(out), "--t-end", "3", "--seeds", "1",
                  "--refly", "2", "--study-runs", "1")
@@ -188,6 +182,35 @@ def test_reproduce_passes_the_signal_to_its_step(tmp_path):
         if log_path.exists() and "step/s" in log_path.read_text():
             break
         time.sleep(0.02)
+    return verb, out
+
+
+@pytest.mark.slow
+def test_second_signal_to_reproduce_ends_its_step_too(tmp_path):
+    """The steps run in sessions of their own, so the second signal is passed on to the
+    running step as well: nothing keeps running after ``reproduce`` has ended."""
+    verb, out = _reproduce_in_its_first_flight(tmp_path)
+    verb.proc.send_signal(signal.SIGTERM)
+    time.sleep(0.05)
+    code = verb.stop(signal.SIGTERM)
+    assert code == 143, verb.stderr[-3000:]
+    assert "SIGTERM again: stopped at once" in verb.stderr
+    _, alive = verb.leftovers()
+    assert alive == [], f"processes still running: {alive}"
+    # the step was still writing its report when the second signal came (0.05 s after
+    # the first): it got that one too
+    assert "SIGTERM again: stopped at once" in (out / "paper.log").read_text()
+
+
+@pytest.mark.slow
+def test_reproduce_passes_the_signal_to_its_step(tmp_path):
+    """SIGTERM to ``reproduce`` alone (its steps run in sessions of their own): the step
+    it runs gets the signal once and stops as its verb does; the report lists the steps
+    done and the interrupted one; nothing is left running or in the temporary folder."""
+    import json
+
+    verb, out = _reproduce_in_its_first_flight(tmp_path)
+    log_path = out / "paper.log"
     code = verb.stop(signal.SIGTERM)
     err = _assert_clean_stop(verb, code, "SIGTERM", 143)
     assert "interrupted during paper" in err
