@@ -188,8 +188,11 @@ class Executor:
 
         try:
             if o.scheduler is not None:
-                try:
-                    self.client = Client(o.scheduler, timeout="30s")
+                import dask
+
+                try:  # Dask's own connect timeout (30 s unless configured)
+                    timeout = dask.config.get("distributed.comm.timeouts.connect")
+                    self.client = Client(o.scheduler, timeout=timeout)
                 except OSError as e:  # distributed's connection timeouts are OSErrors
                     raise ConnectionError(f"cannot connect to the Dask scheduler at "
                                           f"{o.scheduler}: {e}") from e
