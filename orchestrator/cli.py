@@ -88,7 +88,6 @@ REPORT_BUDGET = 64 * 2**20
 _FIGURES = ("signals.png", "path3d.png", "position_errors.png", "euler_angles.png",
             "attitude_errors.png", "actuation.png")
 
-_SIGNAL_NAMES = {2: "SIGINT", 15: "SIGTERM"}
 
 
 class _Tee:
@@ -195,7 +194,7 @@ def cmd_simulate(args) -> int:
     def second(signum):
         for tee in tees:
             tee.stream.close()
-        print(f"quadfmu: {_SIGNAL_NAMES.get(signum, signum)} again: stopped at once",
+        print(f"quadfmu: {master.signal_name(signum)} again: stopped at once",
               file=sys.stderr)
 
     with master.stop_on_signals(flag, on_second=second):
@@ -216,7 +215,9 @@ def _write_failure(verb: str, e: OSError) -> int:
 
 
 def _interrupted(flag, at) -> int:
-    name = _SIGNAL_NAMES.get(flag.signal, flag.signal)
+    from orchestrator.cosim import master
+
+    name = master.signal_name(flag.signal)
     print(f"quadfmu: interrupted ({name}) at t = {at!r} s", file=sys.stderr)
     return 128 + flag.signal
 
@@ -253,7 +254,7 @@ def _simulate(args, flag, tees) -> int:
         info["report_every_nth_row"] = every
     interrupted = outcome is not None and outcome.interrupted
     if interrupted:
-        name = _SIGNAL_NAMES.get(outcome.interrupted, outcome.interrupted)
+        name = master.signal_name(outcome.interrupted)
         info["interrupted"] = f"{name} at t = {outcome.ended_at!r} s"
     report.simulate_report(rec, out, info, plan=plan)
     print(f"wrote {out}/result.csv, metrics.json, report.md ({rows} rows, {wall:.1f} s)")
@@ -335,7 +336,7 @@ def _run_verb(args) -> int:
 
         pass_on(signum)  # a step of reproduce ends at once too
         remove_scratch()
-        print(f"quadfmu: {_SIGNAL_NAMES.get(signum, signum)} again: stopped at once",
+        print(f"quadfmu: {master.signal_name(signum)} again: stopped at once",
               file=sys.stderr)
 
     with master.interrupt_on_signals(on_second=second) as flag:
@@ -348,7 +349,7 @@ def _run_verb(args) -> int:
             return _write_failure(args.verb, e)
         if flag.signal and code == 0:  # after the last flight: the work is complete
             print(f"quadfmu: {args.verb}: interrupted "
-                  f"({_SIGNAL_NAMES.get(flag.signal, flag.signal)}) as it finished",
+                  f"({master.signal_name(flag.signal)}) as it finished",
                   file=sys.stderr)
             return 128 + flag.signal
         return code

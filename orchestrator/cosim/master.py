@@ -168,6 +168,14 @@ def _signal_handlers(flag: StopFlag, signals, on_second, after_first=None):
             signal.signal(s, old)
 
 
+def signal_name(signum: int) -> str:
+    """``SIGINT``, ``SIGTERM`` ... for a signal number (the number itself if unknown)."""
+    try:
+        return signal.Signals(signum).name
+    except ValueError:
+        return str(signum)
+
+
 #: The flag :func:`execute` reads when it is given none. Nothing sets it unless a host
 #: installs :func:`interrupt_on_signals` (the ``quadfmu`` verbs other than ``simulate``).
 PROCESS_STOP = StopFlag()
@@ -193,9 +201,8 @@ class Interrupted(BaseException):  # noqa: N818 - like KeyboardInterrupt, not an
     """
 
     def __init__(self, signum: int, time: float | None = None, result=None):
-        name = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}.get(signum, str(signum))
         at = f" at t = {time!r} s" if time is not None else ""
-        super().__init__(f"interrupted ({name}){at}")
+        super().__init__(f"interrupted ({signal_name(signum)}){at}")
         self.signal = signum
         self.time = time
         self.result = result

@@ -125,7 +125,8 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
 
     def write(handle) -> None:
         handle.write(header)
-        _write_lines(handle.write, result)
+        for _, data in _pieces(result):
+            handle.write(data)
 
     return atomic_write_with(path, write)
 
@@ -162,10 +163,11 @@ def _lines(result: np.ndarray) -> str:
     return text.getvalue().replace("nan", "")  # %.17g writes every NaN as 'nan'
 
 
-def _write_lines(write, result: np.ndarray) -> None:
-    """``write`` the UTF-8 CSV lines of ``result``, :data:`_PIECE` rows at a time."""
+def _pieces(result: np.ndarray):
+    """``(rows, UTF-8 CSV lines)`` of ``result``, :data:`_PIECE` rows at a time."""
     for i in range(0, len(result), _PIECE):
-        write(_lines(result[i:i + _PIECE]).encode("utf-8"))
+        piece = result[i:i + _PIECE]
+        yield len(piece), _lines(piece).encode("utf-8")
 
 
 class CSVStream:
@@ -201,11 +203,10 @@ class CSVStream:
         """Append the rows of a structured chunk (its fields the stream's names)."""
         if chunk.dtype.names != self.names:
             raise ValueError(f"{self.path}: chunk fields differ from the header")
-        for i in range(0, len(chunk), _PIECE):
-            piece = chunk[i:i + _PIECE]
-            self._append(_lines(piece).encode("utf-8"))
+        for rows, data in _pieces(chunk):
+            self._append(data)
             self._whole = self._handle.tell()
-            self.rows += len(piece)
+            self.rows += rows
 
     __call__ = write
 

@@ -147,8 +147,8 @@ def _run(argv, cwd: Path, log_path: Path) -> tuple[int, float]:
         CHILDREN.add(proc)  # a second signal reaches it too (verbs.pass_on)
         try:
             proc.wait()
-        except master.Interrupted:
-            proc.send_signal(master.PROCESS_STOP.signal)
+        except master.Interrupted as e:
+            proc.send_signal(e.signal)
             proc.wait()
             raise
         except BaseException:
