@@ -130,7 +130,9 @@ def _start_cluster(o: ExecutorOptions, scratch: str):
         with dask.config.set({"temporary-directory": scratch}):  # the scheduler's too
             return LocalCluster(
                 n_workers=o.workers or default_workers(), threads_per_worker=1,
-                processes=True, dashboard_address=":0" if o.dashboard else None,
+                processes=True, host="127.0.0.1",
+                # loopback only: ":0" bound the dashboard to every interface
+                dashboard_address="127.0.0.1:0" if o.dashboard else None,
                 silence_logs=logging.ERROR, local_directory=scratch)
     finally:
         if blocked:
