@@ -8,11 +8,14 @@ the thrust. Euler angles ZYX, ``R = Rz(psi) Ry(theta) Rx(phi)`` maps body to wor
 State (12 floats) ``s = [x, y, z, u, v, w, phi, theta, psi, p, q, r]``::
 
     x1' = R x2
-    x2' = f1(x2, x4) + ([0, 0, T] - R^T D (x1' * |x1'|)) / m - R^T [0, 0, g] + d1(t)
+    x2' = f1(x2, x4) + ([0, 0, T] + R^T (Fd - D (x1' * |x1'|))) / m - R^T [0, 0, g] + d1(t)
     x3' = W(phi, theta) x4
-    x4' = f2(x4) + J g2 + d2
+    x4' = f2(x4) + J (g2 + Md) + d2
 
 with ``d1(t) = amp * sin(d1_freq t + d1_phase)`` in body axes and ``d2`` constant.
+``Fd`` (world frame, N) and ``Md`` (body frame, N.m) are the external disturbance
+inputs, held over a step like the commands (docs/model.md#external-disturbance-inputs);
+at 0 the step runs the same code as without them, so the record is bit-identical.
 
 Actuation (docs/model.md#rotor-allocation-and-saturation): the commanded thrust and
 torques become squared rotor speeds through the inverse of the allocation matrix ``A``
@@ -44,6 +47,10 @@ THETA_LIMIT = 1.4
 POSITION_LIMIT = 1e3
 
 STATE_NAMES = ("x", "y", "z", "u", "v", "w", "phi", "theta", "psi", "p", "q", "r")
+#: The plant's command inputs, then its external disturbance inputs (docs/ports.md):
+#: world-frame force Fd, N, and body-frame torque Md, N.m; default 0.
+COMMAND_INPUTS = ("T", "Mx", "My", "Mz")
+DISTURBANCE_INPUTS = ("Fd_x", "Fd_y", "Fd_z", "Md_x", "Md_y", "Md_z")
 #: Std of the measurement noise on the attitude in the paper's noisy case (Fig. 7: variance
 #: 2.5e-5 rad^2), rad: the one source of this value for every experiment that turns the
 #: noise on (the plant's own default ``noise_std`` is 0, off); docs/model.md, "Measurement
@@ -360,13 +367,87 @@ def _rhs(s, T, Mx, My, Mz, d1x, d1y, d1z, c, _abs=abs):
     )
 
 
+def _rhs_ext(s, T, Mx, My, Mz, d1x, d1y, d1z, c, _abs=abs):
+    """:func:`_rhs` with the external disturbance inputs
+    (docs/model.md#external-disturbance-inputs).
+
+    ``c`` is :func:`_ext_consts`: the constants of :func:`_rhs` with ``d2`` raised by
+    ``J^-1 Md``, then the world force per mass ``Fd / m``. The world force enters like the
+    drag, rotated into body axes by ``R^T``. A separate function, so that the plain
+    right-hand side (all inputs at 0) keeps its exact floating-point operations.
+    """
+    _, _, _, u, v, w, phi, th, psi, p, q, r = s
+    inv_m, Dx, Dy, Dz, g, ax, ay, az, iJx, iJy, iJz, d2x, d2y, d2z, ex, ey, ez = c
+    sf = sin(phi)
+    cf = cos(phi)
+    st = sin(th)
+    ct = cos(th)
+    ss = sin(psi)
+    cs = cos(psi)
+    sfst = sf * st
+    cfst = cf * st
+    r00 = ct * cs
+    r01 = sfst * cs - cf * ss
+    r02 = cfst * cs + sf * ss
+    r10 = ct * ss
+    r11 = sfst * ss + cf * cs
+    r12 = cfst * ss - sf * cs
+    r21 = sf * ct
+    r22 = cf * ct
+    xd = r00 * u + r01 * v + r02 * w
+    yd = r10 * u + r11 * v + r12 * w
+    zd = r21 * v + r22 * w - st * u
+    # (drag - Fd) / m in world axes
+    fx = inv_m * Dx * xd * _abs(xd) - ex
+    fy = inv_m * Dy * yd * _abs(yd) - ey
+    fz = inv_m * Dz * zd * _abs(zd) - ez
+    sq = sf * q + cf * r
+    return (
+        xd,
+        yd,
+        zd,
+        r * v - q * w - (r00 * fx + r10 * fy - st * fz) + g * st + d1x,
+        p * w - r * u - (r01 * fx + r11 * fy + r21 * fz) - g * r21 + d1y,
+        q * u - p * v + inv_m * T - (r02 * fx + r12 * fy + r22 * fz) - g * r22 + d1z,
+        p + sq * st / ct,
+        cf * q - sf * r,
+        sq / ct,
+        ax * q * r + iJx * Mx + d2x,
+        ay * p * r + iJy * My + d2y,
+        az * p * q + iJz * Mz + d2z,
+    )
+
+
+def _ext_consts(c, dist):
+    """Constants of :func:`_rhs_ext` from those of :func:`_rhs` and ``dist = (Fd, Md)``.
+
+    Parameters
+    ----------
+    c : tuple
+        :func:`_rhs_consts`.
+    dist : sequence of 6 float
+        ``(Fd_x, Fd_y, Fd_z, Md_x, Md_y, Md_z)``, N (world) and N.m (body).
+    """
+    inv_m, iJx, iJy, iJz = c[0], c[8], c[9], c[10]
+    fdx, fdy, fdz, mdx, mdy, mdz = dist
+    return (
+        *c[:11],
+        c[11] + iJx * mdx,
+        c[12] + iJy * mdy,
+        c[13] + iJz * mdz,
+        inv_m * fdx,
+        inv_m * fdy,
+        inv_m * fdz,
+    )
+
+
 def disturbance_d1(t: float, p: PlantParams):
     """Body-axis disturbance ``d1(t) = amp sin(d1_freq t + d1_phase)``, m/s^2."""
     sn = sin(p.d1_freq * t + p.d1_phase)
     return (p.d1x_amp * sn, p.d1y_amp * sn, p.d1z_amp * sn)
 
 
-def derivatives(t: float, x, u_act, p: PlantParams):
+def derivatives(t: float, x, u_act, p: PlantParams, dist=None):
     """State derivative (docs/model.md#plant-dynamics).
 
     Parameters
@@ -378,6 +459,9 @@ def derivatives(t: float, x, u_act, p: PlantParams):
     u_act : sequence of 4 float
         Applied ``(T, Mx, My, Mz)``, N and N.m (after allocation and clipping).
     p : PlantParams
+    dist : sequence of 6 float, optional
+        External disturbance ``(Fd_x, Fd_y, Fd_z, Md_x, Md_y, Md_z)``: world-frame force,
+        N, and body-frame torque, N.m (default: none).
 
     Returns
     -------
@@ -386,11 +470,24 @@ def derivatives(t: float, x, u_act, p: PlantParams):
     """
     d1x, d1y, d1z = disturbance_d1(t, p)
     T, Mx, My, Mz = u_act
-    return _rhs(tuple(x), T, Mx, My, Mz, d1x, d1y, d1z, _rhs_consts(p))
+    if dist is None:
+        return _rhs(tuple(x), T, Mx, My, Mz, d1x, d1y, d1z, _rhs_consts(p))
+    c = _ext_consts(_rhs_consts(p), _check_dist(dist))
+    return _rhs_ext(tuple(x), T, Mx, My, Mz, d1x, d1y, d1z, c)
 
 
-def rk4_step(t: float, x, u_act, h: float, p: PlantParams):
-    """One classical RK4 step of length ``h`` with ``u_act`` held.
+def _check_dist(dist):
+    dist = tuple(float(v) for v in dist)
+    if len(dist) != len(DISTURBANCE_INPUTS):
+        raise ValueError(f"dist needs {len(DISTURBANCE_INPUTS)} values "
+                         f"{DISTURBANCE_INPUTS}, got {len(dist)}")
+    return dist
+
+
+def rk4_step(t: float, x, u_act, h: float, p: PlantParams, dist=None):
+    """One classical RK4 step of length ``h`` with ``u_act`` (and ``dist``) held.
+
+    ``dist``: as in :func:`derivatives`.
 
     Returns
     -------
@@ -399,15 +496,19 @@ def rk4_step(t: float, x, u_act, h: float, p: PlantParams):
     """
     c = _rhs_consts(p)
     amp = (p.d1x_amp, p.d1y_amp, p.d1z_amp, p.d1_freq, p.d1_phase)
-    return tuple(_rk4(list(x), t, h, 1, tuple(u_act), amp, c, None, None))
+    if dist is None:
+        return tuple(_rk4(list(x), t, h, 1, tuple(u_act), amp, c, None, None))
+    c = _ext_consts(c, _check_dist(dist))
+    return tuple(_rk4(list(x), t, h, 1, tuple(u_act), amp, c, None, None, _rhs_ext))
 
 
-def _rk4(s, t, hs, n, u, amp, c, motor, check):
+def _rk4(s, t, hs, n, u, amp, c, motor, check, _rhs=_rhs):
     """``n`` RK4 sub-steps of length ``hs`` from ``s`` at ``t``; returns the new state.
 
     ``u`` is the held ``(T, Mx, My, Mz)`` or, when ``motor`` is given, ignored:
     ``motor(k)`` then gives the applied ``(T, Mx, My, Mz)`` at ``t + k hs / 2``.
-    ``check(s, t)`` (optional) validates the state after every sub-step.
+    ``check(s, t)`` (optional) validates the state after every sub-step. ``_rhs`` is
+    the right-hand side (:func:`_rhs_ext` with external disturbances, ``c`` to match).
     """
     ax, ay, az, fr, ph = amp
     d1_on = ax != 0.0 or ay != 0.0 or az != 0.0
@@ -480,7 +581,9 @@ def check_state(s, t: float) -> None:
 class QuadrotorPlantLaw:
     """The quadrotor plant as a pure-Python law (contract of :mod:`fmu_base.slave`).
 
-    Inputs ``(T, Mx, My, Mz)`` are held over a communication step ``[t, t+h)``;
+    Inputs ``(T, Mx, My, Mz, Fd_x, Fd_y, Fd_z, Md_x, Md_y, Md_z)`` (:data:`COMMAND_INPUTS`
+    then :data:`DISTURBANCE_INPUTS`; a caller may pass only the first four, the
+    disturbances are then 0) are held over a communication step ``[t, t+h)``;
     the step integrates with classical RK4 in ``n_substeps`` equal sub-steps
     (auto: the fewest with sub-step <= 1 ms). After the step the state outputs
     are values at ``t + h`` and the interval outputs (``w1..w4``, ``*_act``,
@@ -507,7 +610,7 @@ class QuadrotorPlantLaw:
     params : PlantParams
     """
 
-    INPUTS = ("T", "Mx", "My", "Mz")
+    INPUTS = COMMAND_INPUTS + DISTURBANCE_INPUTS
     OUTPUTS = (
         "x", "y", "z", "vx", "vy", "vz", "u", "v", "w",
         "phi", "theta", "psi", "p", "q", "r",
@@ -589,7 +692,10 @@ class QuadrotorPlantLaw:
         return self._outputs(self._s, w, self._forward(w2), sat)
 
     def step(self, t: float, h: float, u):
-        """Advance from ``t`` to ``t + h`` with the inputs ``u = (T, Mx, My, Mz)`` held.
+        """Advance from ``t`` to ``t + h`` with the inputs ``u`` (:attr:`INPUTS`) held.
+
+        ``u`` may stop after ``Mz``: the external disturbances are then 0. With all six
+        at 0 the step runs exactly the arithmetic of a plant without them.
 
         Returns
         -------
@@ -605,23 +711,27 @@ class QuadrotorPlantLaw:
         """
         if not h > 0.0:
             raise StepError(f"step size h={h!r} must be > 0")
-        T, Mx, My, Mz = u
+        T, Mx, My, Mz = u[0], u[1], u[2], u[3]
+        c, rhs = self._c, _rhs
+        if len(u) > 4 and (u[4] != 0.0 or u[5] != 0.0 or u[6] != 0.0
+                           or u[7] != 0.0 or u[8] != 0.0 or u[9] != 0.0):
+            c, rhs = _ext_consts(c, u[4:10]), _rhs_ext
         n = self._n_substeps(h)
         hs = h / n
         w2, sat = _allocate(T, Mx, My, Mz, self._ac)
         tm = self.params.tau_motor
         if tm <= 0.0:
             act = self._forward(w2)
-            s = _rk4(self._s, t, hs, n, act, self._amp, self._c, None, check_state)
+            s = _rk4(self._s, t, hs, n, act, self._amp, c, None, check_state, rhs)
             w = (sqrt(w2[0]), sqrt(w2[1]), sqrt(w2[2]), sqrt(w2[3]))
             wr = self._wr
         else:
-            s, w, act, wr = self._step_motor(t, h, hs, n, w2, tm)
+            s, w, act, wr = self._step_motor(t, h, hs, n, w2, tm, c, rhs)
         self._s = s
         self._wr = wr
         return self._outputs(s, w, act, sat)
 
-    def _step_motor(self, t, h, hs, n, w2, tm):
+    def _step_motor(self, t, h, hs, n, w2, tm, c, rhs):
         """Step with first-order motor lag, solved exactly for the held command."""
         cmd = [sqrt(v) for v in w2]
         dev = [wi - ci for wi, ci in zip(self._wr, cmd, strict=True)]
@@ -631,7 +741,7 @@ class QuadrotorPlantLaw:
             e = exp(-kk * 0.5 * hs / tm)
             return fwd([(ci + di * e) ** 2 for ci, di in zip(cmd, dev, strict=True)])
 
-        s = _rk4(self._s, t, hs, n, None, self._amp, self._c, motor, check_state)
+        s = _rk4(self._s, t, hs, n, None, self._amp, c, motor, check_state, rhs)
         E = exp(-h / tm)
         a1 = 2.0 * tm / h * (1.0 - E)
         a2 = 0.5 * tm / h * (1.0 - E * E)

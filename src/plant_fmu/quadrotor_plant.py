@@ -26,7 +26,8 @@ class QuadrotorPlant(QuadSlave):
     DESCRIPTION = (
         "Quadrotor of An, Zhou & Wang (2024), eqs. (1)-(5), z-up world frame, ZYX Euler "
         "angles; thrust and torques allocated to rotor speeds clipped to [0, w_max], "
-        "drag, disturbances d1 (body, sinusoidal) and d2, Gaussian attitude/rate "
+        "drag, disturbances d1 (body, sinusoidal) and d2, external disturbance inputs "
+        "(world force Fd, body torque Md), Gaussian attitude/rate "
         "measurement noise; fixed-step RK4 inside each communication step."
     )
 
@@ -35,6 +36,13 @@ class QuadrotorPlant(QuadSlave):
         real_var("Mx", "N.m", "Commanded roll torque about body x, held over the step"),
         real_var("My", "N.m", "Commanded pitch torque about body y, held over the step"),
         real_var("Mz", "N.m", "Commanded yaw torque about body z, held over the step"),
+        real_var("Fd_x", "N", "External disturbance force along world x, held over the step"),
+        real_var("Fd_y", "N", "External disturbance force along world y, held over the step"),
+        real_var("Fd_z", "N", "External disturbance force along world z (up), held over the "
+                 "step"),
+        real_var("Md_x", "N.m", "External disturbance torque about body x, held over the step"),
+        real_var("Md_y", "N.m", "External disturbance torque about body y, held over the step"),
+        real_var("Md_z", "N.m", "External disturbance torque about body z, held over the step"),
     )
 
     OUTPUTS = (

@@ -188,12 +188,15 @@ def test_info_lists_ports_units_and_defaults():
     info = assert_info_matches_model_description(text, path)
     # what the plant's own sources say, independently of the model description
     p = PlantParams()
-    assert list(info["Inputs"]) == ["T", "Mx", "My", "Mz"]
+    assert list(info["Inputs"]) == ["T", "Mx", "My", "Mz",
+                                    "Fd_x", "Fd_y", "Fd_z", "Md_x", "Md_y", "Md_z"]
     assert list(info["Outputs"]) == list(QuadrotorPlantLaw.OUTPUTS)
     kind, unit, default, desc = info["Inputs"]["T"]
     assert (kind, unit) == ("Real", "N") and desc.startswith("Commanded total thrust")
     assert_allclose(float(default), p.m * p.g, rtol=1e-12)  # hover thrust
     assert info["Inputs"]["Mx"][:3] == ("Real", "N.m", "0")
+    assert info["Inputs"]["Fd_z"][:3] == ("Real", "N", "0")
+    assert info["Inputs"]["Md_x"][:3] == ("Real", "N.m", "0")
     assert info["Outputs"]["z"][:3] == ("Real", "m", None)
     assert info["Outputs"]["saturated"][:2] == ("Real", "1")
     for name, unit in (("m", "kg"), ("w_max", "rad/s"), ("g", "m/s2"), ("Jz", "kg.m2")):

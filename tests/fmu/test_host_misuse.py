@@ -219,7 +219,7 @@ def test_huge_finite_inputs_are_not_called_non_finite(built_fmus, tmp_path):
                 {"inputs": bad, "input_names": ["T", "Mx", "My", "Mz"], "h": H}, tmp_path)
     (msg,) = [m[2] for m in res["messages"] if m[0] != "OK"]
     assert msg == ("QuadrotorPlant (driver): t=0: input Mx is not finite "
-                   "([1e+308, inf, 1e+308, 0.0])")
+                   "([1e+308, inf, 1e+308, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])")
 
 
 def test_instantiate_free_cycles_leave_sys_path_alone(built_fmus, tmp_path):

@@ -204,7 +204,8 @@ def test_bad_parameter_is_reported_not_crashed(built_fmus, tmp_path):
 def test_nan_input_is_reported(built_fmus, tmp_path):
     res = run_plant(built_fmus, tmp_path, LEVEL, [[M * G, 0, 0, 0], [np.nan, 0, 0, 0]])
     (msg,) = assert_fails_in_do_step(res, 1, 1e-3, "input T is not finite")
-    assert msg == "QuadrotorPlant (driver): t=0.001: input T is not finite ([nan, 0.0, 0.0, 0.0])"
+    assert msg == ("QuadrotorPlant (driver): t=0.001: input T is not finite "
+                   "([nan, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])")
 
 
 @pytest.mark.parametrize("shape", [0, 1, 2, 3, 4])
