@@ -9,8 +9,9 @@ import time
 from pathlib import Path
 
 from orchestrator.study import VERBS
-from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, REPO
+from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY
 from orchestrator.study.verbs import (
+    RESULTS,
     add_run_arguments,
     apply_swaps,
     new_out_dir,
@@ -24,8 +25,14 @@ DEFAULT_ASSEMBLY = PAPER_ASSEMBLY
 # -- build ------------------------------------------------------------------
 def cmd_build(args) -> int:
     from orchestrator.fmubuild import build
+    from orchestrator.resources import source_tree_refusal
 
-    out = Path(args.out)
+    if args.out is None:
+        refusal = source_tree_refusal("build (into fmus/)", "give --out DIR to build the "
+                                      "FMUs there")
+        if refusal:
+            return usage_error(refusal)
+    out = Path(args.out) if args.out is not None else FMU_DIR
     paths = build.build_all(out, names=args.only or None,
                             progress=lambda p: print(f"built {p}"))
     bad = 0
@@ -175,7 +182,9 @@ def _run_simulation(checked, out: Path, flag, tees: list):
 
 def _run_info(args, checked, wall, outcome, failed) -> dict:
     info = {"assembly": str(args.assembly), "wall_time_s": wall, "ordering": args.ordering,
-            "failed": str(failed) if failed else None}
+            "failed": str(failed) if failed else None,
+            # the file each component flew (docs/cosim.md, FMU look-up)
+            "fmus": {c: str(checked.infos[c].path) for c in checked.assembly.component_names}}
     if outcome is not None and outcome.warnings:
         info["warnings"] = len(outcome.warnings)
         info["warning_messages"] = [str(w) for w in outcome.warnings]
@@ -224,17 +233,33 @@ def _interrupted(flag, at) -> int:
 
 def _simulate(args, flag, tees) -> int:
     from orchestrator.cosim import assembly as asm
-    from orchestrator.cosim import master
-    from orchestrator.study import report
 
     try:
         checked, plan = _prepare_simulation(args)
     except (ValueError, OSError, asm.AssemblyError) as e:
         return usage_error(str(e))
-    out = Path(args.out) if args.out else new_out_dir(REPO / "results", "simulate")
+    out = Path(args.out) if args.out else new_out_dir(RESULTS, "simulate")
     problem = _check_out(out)
     if problem:
         return usage_error(problem)
+    from orchestrator.cosim.files import OutputBusy, OutputLock
+
+    try:  # one writer per output folder (docs/cosim.md, Output files)
+        lock = OutputLock(out, "simulate").acquire()
+    except OutputBusy as e:
+        return usage_error(str(e))
+    try:
+        return _simulate_into(args, flag, tees, checked, plan, out)
+    finally:
+        lock.release()
+
+
+def _simulate_into(args, flag, tees, checked, plan, out: Path) -> int:
+    """The part of ``simulate`` that writes into ``out`` (it holds the folder's lock)."""
+    from orchestrator.cosim import assembly as asm
+    from orchestrator.cosim import master
+    from orchestrator.study import report
+
     try:
         master.check_record_fits(checked, out, keep=False)
     except asm.AssemblyError as e:
@@ -285,7 +310,9 @@ def make_parser() -> argparse.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True)
 
     b = sub.add_parser("build", help="build every FMU into fmus/ (or --out)")
-    b.add_argument("--out", default=str(FMU_DIR), help="output folder (default: fmus/)")
+    b.add_argument("--out", default=None,
+                   help="output folder (default: fmus/ of the checkout; an installed copy "
+                        "needs --out)")
     b.add_argument("--only", nargs="*", help="build only these FMUs (by name)")
     b.set_defaults(func=cmd_build)
 

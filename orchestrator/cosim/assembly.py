@@ -275,6 +275,11 @@ class Assembly:
         Folder against which relative ``Component.fmu`` paths are resolved.
     source : Path or None
         The file the assembly was read from (not compared).
+    fmu_dir_origin : str
+        Where ``fmu_dir`` came from, for messages (not compared).
+
+    An FMU named by a bare file name that is not in ``fmu_dir`` is taken from quadfmu's
+    packaged FMUs when one has that name (:func:`locate_fmu`; docs/cosim.md, FMU look-up).
     """
 
     name: str
@@ -285,6 +290,7 @@ class Assembly:
     description: str = ""
     fmu_dir: Path = Path(".")
     source: Path | None = field(default=None, compare=False)
+    fmu_dir_origin: str = field(default="", compare=False)
 
     # -- look-ups --------------------------------------------------------------------
 
@@ -314,8 +320,10 @@ class Assembly:
         return tuple(c for c in self.components if c.role == role)
 
     def fmu_path(self, name: str) -> Path:
-        """Absolute path of the FMU file of component ``name``."""
-        return (Path(self.fmu_dir) / self.component(name).fmu).resolve()
+        """Absolute path of the FMU file of component ``name``: the first place of
+        :func:`fmu_places` that holds it (the first place when none does)."""
+        places = fmu_places(self, self.component(name).fmu)
+        return next((p for p, _ in places if p.is_file()), places[0][0])
 
     def links(self) -> tuple[Link, ...]:
         """All signals of all connections, in file order."""
@@ -389,9 +397,11 @@ class Assembly:
         record = None if signals is None else _parse_record({"signals": list(signals)})
         return dataclasses.replace(self, record=record)
 
-    def with_fmu_dir(self, fmu_dir: str | os.PathLike) -> Assembly:
-        """Look FMU files up in another folder."""
-        return dataclasses.replace(self, fmu_dir=Path(fmu_dir).resolve())
+    def with_fmu_dir(self, fmu_dir: str | os.PathLike,
+                     origin: str = "the FMU folder given (--fmu-dir)") -> Assembly:
+        """Look FMU files up in another folder (``origin``: how messages name it)."""
+        return dataclasses.replace(self, fmu_dir=Path(fmu_dir).resolve(),
+                                   fmu_dir_origin=origin)
 
     def with_fmu(self, name: str, fmu: str | os.PathLike) -> tuple[Assembly, tuple[str, ...]]:
         """Replace the FMU of one component, keeping the parameters the new FMU declares.
@@ -411,7 +421,7 @@ class Assembly:
         """
         comp = self.component(name)
         fmu = str(fmu)
-        info = _info_or_error(Path(self.fmu_dir) / fmu, name)
+        info = _info_or_error(locate_fmu(self, fmu, name), name)
         declared = set(info.parameters)
         kept = {k: v for k, v in comp.parameters.items() if k in declared}
         dropped = tuple(k for k in comp.parameters if k not in declared)
@@ -619,6 +629,9 @@ def parse_assembly(
     fmu_dir = data.get("fmu_dir", ".")
     if not isinstance(fmu_dir, str):
         raise AssemblyError("assembly: 'fmu_dir' must be a string")
+    origin = (f"fmu_dir = {json.dumps(fmu_dir)} of {Path(source).name}, relative to its "
+              f"folder" if "fmu_dir" in data else "the assembly's folder (no fmu_dir)") \
+        if source else "the assembly's fmu_dir"
     experiment = _parse_experiment(data.get("experiment", {}))
     comps_table = data.get("components", {})
     if not isinstance(comps_table, Mapping) or not comps_table:
@@ -638,6 +651,7 @@ def parse_assembly(
         description=description,
         fmu_dir=(Path(base_dir) / fmu_dir).resolve(),
         source=Path(source).resolve() if source else None,
+        fmu_dir_origin=origin,
     )
 
 
@@ -808,6 +822,60 @@ def time_grid(experiment: Experiment) -> tuple[float, float, int]:
     return t0, h, int(n)
 
 
+def fmu_places(assembly: Assembly, fmu: str | os.PathLike) -> tuple[tuple[Path, str], ...]:
+    """Where the FMU file ``fmu`` of a component is looked for, in order, as (file, what
+    the place is) (docs/cosim.md, FMU look-up).
+
+    An absolute path is its own only place. A relative one is looked for in the
+    assembly's ``fmu_dir`` (the file's ``fmu_dir``, relative to the file, or the folder
+    given by ``--fmu-dir`` / ``fmu_dir=``, which replaces it); a bare file name then in
+    quadfmu's packaged FMUs (:func:`orchestrator.resources.fmu_dir`), which hold only
+    quadfmu's own FMUs.
+    """
+    from orchestrator import resources
+
+    path = Path(fmu)
+    if path.is_absolute():
+        return ((path.resolve(), "the absolute path in the assembly"),)
+    first = (Path(assembly.fmu_dir) / path).resolve()
+    places = [(first, assembly.fmu_dir_origin or "the assembly's fmu_dir")]
+    if len(path.parts) == 1:
+        packaged = (resources.fmu_dir() / path.name).resolve()
+        if packaged != first and packaged.is_file():
+            places.append((packaged, "quadfmu's packaged FMUs"))
+    return tuple(places)
+
+
+def locate_fmu(assembly: Assembly, fmu: str | os.PathLike, component: str) -> Path:
+    """The file of the FMU ``fmu``: the first of :func:`fmu_places` that exists.
+
+    Raises
+    ------
+    AssemblyError
+        Naming every place looked in, the closest FMU file name there, and
+        ``--fmu-dir``.
+    """
+    places = fmu_places(assembly, fmu)
+    for path, _ in places:
+        if path.is_file():
+            return path
+    from orchestrator import resources
+
+    first = places[0][0]
+    names = sorted({p.name for path, _ in places if path.parent.is_dir()
+                    for p in path.parent.glob("*.fmu")})
+    looked = "; ".join(f"{path.parent} ({what})" for path, what in places)
+    packaged = resources.fmu_dir()
+    if len(places) == 1 and len(Path(fmu).parts) == 1 and packaged.is_dir():
+        own = sorted(p.name for p in packaged.glob("*.fmu"))
+        looked += f"; not among quadfmu's packaged FMUs in {packaged} ({', '.join(own)})"
+        names = sorted({*names, *own})
+    raise AssemblyError(
+        f"component {component!r}: FMU file not found: {first}; looked in: {looked}"
+        f"{_suggest(Path(fmu).name, names)}; --fmu-dir DIR names the folder of the FMUs"
+    )
+
+
 def _info_or_error(path: Path, component: str) -> FMUInfo:
     try:
         return fmu_info(path)
@@ -819,6 +887,46 @@ def _info_or_error(path: Path, component: str) -> FMUInfo:
         ) from None
     except FMUFormatError as exc:
         raise AssemblyError(f"component {component!r}: {exc}") from None
+
+
+def fmu_build(path: Path) -> str | None:
+    """The build an FMU comes from: the ``bundle`` digest of its quadfmu ``Timing``
+    annotation (one digest for every FMU of one ``quadfmu build``), None for an FMU
+    without one (anybody else's)."""
+    import zipfile
+    from xml.etree import ElementTree
+
+    try:
+        with zipfile.ZipFile(path) as z:
+            root = ElementTree.fromstring(z.read("modelDescription.xml"))
+    except (OSError, KeyError, zipfile.BadZipFile, ElementTree.ParseError):
+        return None
+    for tool in root.findall("VendorAnnotations/Tool"):
+        if tool.get("name") == "quadfmu":
+            for timing in tool.findall("Timing"):
+                if timing.get("bundle"):
+                    return timing.get("bundle")
+    return None
+
+
+def _check_builds(infos: Mapping[str, FMUInfo]) -> None:
+    """Refuse FMUs of different quadfmu builds taken from different folders (an FMU
+    missing from ``--fmu-dir`` filled in from the packaged ones, say), naming both."""
+    folders = {Path(info.path).parent for info in infos.values()}
+    if len(folders) < 2:
+        return
+    found = [(comp, Path(info.path), fmu_build(Path(info.path)))
+             for comp, info in infos.items()]
+    found = [f for f in found if f[2] is not None]
+    clash = next(((a, b) for i, a in enumerate(found) for b in found[i + 1:]
+                  if a[1].parent != b[1].parent and a[2] != b[2]), None)
+    if clash is not None:
+        (c1, p1, b1), (c2, p2, b2) = clash
+        raise AssemblyError(
+            f"FMUs of different builds: component {c1!r} flies {p1} (build {b1[:12]}), "
+            f"component {c2!r} flies {p2} (build {b2[:12]}); put every FMU in one folder "
+            f"(--fmu-dir DIR) or rebuild them together (quadfmu build --out DIR)"
+        )
 
 
 def _port(info: FMUInfo, comp: str, var: str, causality: str, where: str) -> None:
@@ -1147,8 +1255,9 @@ def _check(assembly: Assembly) -> CheckedAssembly:
     names = assembly.component_names
     if len(set(names)) != len(names):
         raise AssemblyError(f"assembly {assembly.name!r}: duplicate component names")
-    infos = {c.name: _info_or_error(assembly.fmu_path(c.name), c.name)
+    infos = {c.name: _info_or_error(locate_fmu(assembly, c.fmu, c.name), c.name)
              for c in assembly.components}
+    _check_builds(infos)
     parameters = {c.name: _start_values(c, infos[c.name]) for c in assembly.components}
     sources = _sources(assembly, infos)
     order = _check_order(assembly)

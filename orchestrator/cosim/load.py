@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from orchestrator.cosim.assembly import Assembly, read_toml
+from orchestrator.cosim.assembly import Assembly, AssemblyError, read_toml
 from orchestrator.cosim.ssp import load_ssp
 
 __all__ = ["load_assembly"]
@@ -24,7 +24,9 @@ def load_assembly(
     Parameters
     ----------
     path : str or PathLike
-        A TOML assembly, or an SSP archive (suffix ``.ssp``).
+        A TOML assembly, or an SSP archive (suffix ``.ssp``); or the name of one of
+        quadfmu's packaged assemblies (``"paper"``), when no file of that name exists
+        (:func:`orchestrator.resources.assembly_file`).
     fmu_dir : str or PathLike, optional
         Look the FMUs up in this folder instead of the file's.
     check : bool
@@ -40,6 +42,12 @@ def load_assembly(
     AssemblyError
         On any error in the file or against the FMUs.
     """
+    from orchestrator.resources import ResourceError, assembly_file
+
+    try:
+        path = assembly_file(path)
+    except ResourceError as exc:
+        raise AssemblyError(str(exc)) from None
     if Path(path).suffix.lower() == ".ssp":
         return load_ssp(path, fmu_dir=fmu_dir, check=check)
     return read_toml(path, fmu_dir=fmu_dir, check=check)

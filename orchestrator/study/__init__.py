@@ -5,4 +5,5 @@ collects them from :data:`VERBS`.
 """
 
 #: experiment modules with a CLI verb, in the order ``quadfmu --help`` lists them
-VERBS = ("identify", "compare", "tune_baselines", "sarsa", "export_ssp", "regress", "reproduce")
+VERBS = ("identify", "compare", "tune_baselines", "sarsa", "export_ssp", "regress", "reproduce",
+         "packaged")

@@ -16,17 +16,25 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from orchestrator import resources
 from orchestrator.fmubuild.catalogue import ATTITUDE_FMUS, POSITION_FMUS
 
-REPO = Path(__file__).resolve().parents[2]
+#: the top of the checkout this code runs from, or None for an installed copy (a wheel):
+#: the verbs that rewrite files of the source tree refuse then (orchestrator.resources)
+CHECKOUT = resources.checkout()
+#: the checkout's top (an installed copy: the folder that holds ``orchestrator/``); read
+#: files through :mod:`orchestrator.resources`, which knows where an installed copy has them
+REPO = CHECKOUT if CHECKOUT is not None else Path(__file__).resolve().parents[2]
 
 #: the paper's attitude measurement noise (Fig. 7: variance 2.5e-5 rad², std 0.005 rad),
 #: the one source of the noisy case of every study; the plant's own ``noise_std`` default
 #: is 0 (noise off, the nominal scenario)
 PAPER_NOISE_STD = 0.005
-ASSEMBLIES = REPO / "assemblies"
+#: the packaged assemblies (``assemblies/`` of a checkout, or the wheel's copy)
+ASSEMBLIES = resources.data_dir("assemblies")
 PAPER_ASSEMBLY = ASSEMBLIES / "paper.toml"
-FMU_DIR = REPO / "fmus"
+#: quadfmu's own FMUs (``fmus/`` of a checkout, or the wheel's copy)
+FMU_DIR = resources.fmu_dir()
 
 
 @dataclass(frozen=True)

@@ -27,12 +27,16 @@ import time
 from dataclasses import dataclass, fields
 from pathlib import Path
 
+from orchestrator import resources
 from orchestrator.cosim import master
-from orchestrator.study.common import REPO, log
+from orchestrator.study.common import log
 from orchestrator.study.verbs import CHILDREN, add_options, option, options_from_args
 
 #: the robustness study whose reduced version the main job runs (docs/sweep.md)
-STUDY = REPO / "studies" / "robust_table2.toml"
+STUDY = resources.data_dir("studies") / "robust_table2.toml"
+#: where the steps run: the checkout's top (``python -m orchestrator.cli`` imports it from
+#: there), or the current folder for an installed copy
+STEP_CWD = resources.checkout() or Path.cwd()
 
 
 @dataclass(frozen=True)
@@ -197,11 +201,11 @@ def _reduced_note(opts: ReproduceOptions) -> list[str]:
 
 def reproduce(opts: ReproduceOptions) -> int:
     """Run the study into ``opts.out``; returns the number of failed steps."""
-    out = Path(opts.out)
+    out = Path(opts.out).resolve()  # the steps run in another folder (:data:`STEP_CWD`)
     out.mkdir(parents=True, exist_ok=True)
     t_all = time.perf_counter()
     log(f"reproduce: building the FMUs into {out / 'fmus'}")
-    code, wall = _run(("build", "--out", str(out / "fmus")), REPO, out / "build.log")
+    code, wall = _run(("build", "--out", str(out / "fmus")), STEP_CWD, out / "build.log")
     if code:
         log(f"reproduce: build failed, see {out / 'build.log'}")
         return 1
@@ -211,7 +215,7 @@ def reproduce(opts: ReproduceOptions) -> int:
         log(f"reproduce: {st.name}: quadfmu {' '.join(st.argv)}")
         t_step = time.perf_counter()
         try:
-            code, wall = _run((*st.argv, "--out", str(folder)), REPO, out / f"{st.name}.log")
+            code, wall = _run((*st.argv, "--out", str(folder)), STEP_CWD, out / f"{st.name}.log")
         except master.Interrupted:  # the report says what was done, then the CLI exits
             done.append((st.name, st.title, "interrupted", time.perf_counter() - t_step,
                          folder / st.report))
@@ -243,7 +247,7 @@ def _write_report(out: Path, opts: ReproduceOptions, done: list, total: float) -
         "By default the committed identified F1, G and tuned gains are re-flown and a "
         "fresh identification is shown beside them; `--full` re-learns everything. The "
         f"robustness study runs {opts.study_runs} of its 200 draws "
-        f"(`quadfmu sweep {STUDY.relative_to(REPO)}` runs them all).",
+        f"(`quadfmu sweep {STUDY.stem}` runs them all).",
         "",
         "| step | status | wall [s] |",
         "|---|---|---|",
@@ -275,7 +279,7 @@ def _cmd(args) -> int:
     if opts.out is None:
         from dataclasses import replace
 
-        opts = replace(opts, out=str(new_out_dir(REPO / "results", "reproduce")))
+        opts = replace(opts, out=str(new_out_dir(resources.results_dir(), "reproduce")))
     return 1 if reproduce(opts) else 0
 
 

@@ -15,10 +15,12 @@ import sys
 import time
 from pathlib import Path
 
-from orchestrator.study.common import ATTITUDE_FMUS, POSITION_FMUS, REPO
+from orchestrator.resources import results_dir
+from orchestrator.study.common import ATTITUDE_FMUS, POSITION_FMUS
 
-#: where a verb writes when ``--out`` is not given
-RESULTS = REPO / "results"
+#: where a verb writes when ``--out`` is not given: ``results/`` of the checkout, or of
+#: the current folder for an installed copy (:func:`orchestrator.resources.results_dir`)
+RESULTS = results_dir()
 
 
 def new_out_dir(base: Path, stem: str) -> Path:

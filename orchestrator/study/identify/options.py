@@ -14,7 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, PAPER_NOISE_STD, REPO
+from orchestrator.resources import controller_data
+from orchestrator.study.common import FMU_DIR, PAPER_ASSEMBLY, PAPER_NOISE_STD
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.metrics import DEFAULT_ROLES, Roles
 from orchestrator.study.verbs import option
@@ -24,7 +25,8 @@ PAPER_J = (1.745e-2, 1.745e-2, 3.175e-2)
 #: std of the measured-attitude noise of the paper's Fig. 7 (variance 2.5e-5 rad^2)
 
 DEFAULTS_RELATIVE = Path("src") / "controller_fmu" / "data" / "mfismc_defaults.json"
-DEFAULTS_FILE = REPO / DEFAULTS_RELATIVE
+#: the file itself: in a checkout ``DEFAULTS_RELATIVE``, in an installed copy its copy
+DEFAULTS_FILE = controller_data(DEFAULTS_RELATIVE.name)
 
 
 @dataclass(frozen=True)

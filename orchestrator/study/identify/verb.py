@@ -6,7 +6,8 @@ import os
 import sys
 from pathlib import Path
 
-from orchestrator.study.common import REPO
+from orchestrator.resources import source_tree_refusal
+from orchestrator.study.executor import check_scheduler
 from orchestrator.study.identify.algorithm import _fmt_diag, identify
 from orchestrator.study.identify.options import (
     DEFAULTS_FILE,
@@ -21,7 +22,13 @@ from orchestrator.study.identify.report import (
     write_outputs,
     write_partial,
 )
-from orchestrator.study.verbs import add_options, new_out_dir, options_from_args, usage_error
+from orchestrator.study.verbs import (
+    RESULTS,
+    add_options,
+    new_out_dir,
+    options_from_args,
+    usage_error,
+)
 
 
 def command_line(options: IdentifyOptions, update_defaults: bool = False,
@@ -81,12 +88,18 @@ def cmd_identify(args) -> int:
     cmd = options_from_args(IdentifyCommand, args)
     try:
         options = options_from_args(IdentifyOptions, args)
+        check_scheduler(options.scheduler)  # before anything is written
     except ValueError as e:
         return usage_error(str(e))
     if cmd.defaults_file is not None and not cmd.update_defaults:
         return usage_error("--defaults-file is the file --update-defaults rewrites: "
                            "give --update-defaults too")
-    out = Path(cmd.out) if cmd.out else new_out_dir(REPO / "results", "identify")
+    refusal = cmd.update_defaults and cmd.defaults_file is None and source_tree_refusal(
+        "--update-defaults", "give --defaults-file FILE to write the identified F1, G "
+        "into a file of yours (the FMUs read their shipped defaults; --set overrides them)")
+    if refusal:
+        return usage_error(refusal)
+    out = Path(cmd.out) if cmd.out else new_out_dir(RESULTS, "identify")
     command = command_line(options, cmd.update_defaults, cmd.defaults_file)
     try:
         result = identify(options)

@@ -17,10 +17,13 @@ import numpy as np
 
 from orchestrator.cosim.files import atomic_write
 from orchestrator.fmubuild.catalogue import FMUS
+from orchestrator.resources import checkout, data_dir
 from orchestrator.study.regress.worker import read_csv, write_csv
 
-REPO = Path(__file__).resolve().parents[3]
-DATA = REPO / "tests" / "data" / "regress"
+#: the checkout's top (an installed copy: the folder holding ``orchestrator/``)
+REPO = checkout() or Path(__file__).resolve().parents[3]
+#: the references: ``tests/data/regress/`` of a checkout, or the wheel's copy
+DATA = data_dir("regress")
 MANIFEST = "manifest.json"
 #: the worker script each check starts (``python -I``)
 WORKER_SCRIPT = Path(__file__).resolve().with_name("worker.py")

@@ -6,6 +6,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
+from orchestrator.resources import source_tree_refusal
 from orchestrator.study.regress.references import DATA, check_all, update
 
 
@@ -19,6 +20,11 @@ def cmd_regress(args) -> int:
     if args.workers < 1:
         return usage_error(f"--workers {args.workers}: must be an integer >= 1")
     if args.update:
+        refusal = args.data is None and source_tree_refusal(
+            "regress --update", f"give --data DIR to write the new references there "
+            f"(the packaged ones, {DATA}, stay as shipped)")
+        if refusal:
+            return usage_error(refusal)
         manifest = update(fmu_dir, data_dir, workers=args.workers)
         size = sum(f.stat().st_size for f in data_dir.glob("*.csv"))
         print(f"regress: {len(manifest['fmus'])} references in {data_dir} "

@@ -12,7 +12,8 @@ from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from orchestrator.study.common import PAPER_ASSEMBLY, PAPER_NOISE_STD, REPO
+from orchestrator.resources import controller_data, shown
+from orchestrator.study.common import PAPER_ASSEMBLY, PAPER_NOISE_STD
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.verbs import option
 
@@ -33,7 +34,7 @@ PAPER_THRESHOLDS = (
 #: the paper's change of E_l + E_j per channel (§4, Fig. 8), percent
 PAPER_REDUCTION = {"phi": -92.97, "theta": -78.18, "psi": -0.37}
 #: the committed tuned gains that ``quadfmu reproduce`` re-flies
-TUNED_PATH = REPO / "src" / "controller_fmu" / "data" / "mfismc_tuned.json"
+TUNED_PATH = controller_data("mfismc_tuned.json")
 #: the paper's attitude gains (§4), used when the FMU's start values cannot be read
 PAPER_GAINS = {f"{g}_{c}": 5.0 for g in ("k1", "tau") for c in CHANNELS}
 
@@ -233,7 +234,7 @@ class TuneCommand:
         False, "learn nothing: re-fly the original and the committed tuned gains (noise off, "
                "then noise on) and report them like a tuning run")
     update_defaults: bool = option(
-        False, f"also write {TUNED_PATH.relative_to(REPO).as_posix()} (the copy "
+        False, f"also write {shown(TUNED_PATH)} (the copy "
                "`quadfmu reproduce` re-flies)")
 
     def __post_init__(self):

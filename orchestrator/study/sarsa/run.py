@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write_json
-from orchestrator.study.common import REPO, log
+from orchestrator.resources import shown
+from orchestrator.study.common import log
 from orchestrator.study.executor import Executor, default_workers
 from orchestrator.study.sarsa.flight import (
     AgentJob,
@@ -112,7 +113,7 @@ def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mappi
         baseline = Baseline(gains=gains, mae=runs[0])
         chosen = {"gains": dict(tuned), "mae": runs[1], "S": channel_sums(runs[1])}
         summary = evaluate(out, env, baseline, chosen, "the committed tuned gains "
-                           f"({TUNED_PATH.relative_to(REPO)}), re-flown",
+                           f"({shown(TUNED_PATH)}), re-flown",
                            replace(options, episodes=0), settings, [], ex)
     summary["wall_time_s"] = time.perf_counter() - t_start
     atomic_write_json(out / "summary.json", summary, **JSON_LAYOUT)
@@ -218,7 +219,7 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
     if update_defaults:
         atomic_write_json(TUNED_PATH, {k: float(chosen["gains"][k]) for k in gain_names()},
                           **JSON_LAYOUT)
-        summary["updated_defaults"] = str(TUNED_PATH.relative_to(REPO))
+        summary["updated_defaults"] = shown(TUNED_PATH)
     summary["wall_time_s"] = time.perf_counter() - t_start
     atomic_write_json(out / "summary.json", summary, **JSON_LAYOUT)
     write_report(out, summary)

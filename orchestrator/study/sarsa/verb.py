@@ -8,7 +8,8 @@ from dataclasses import replace
 from pathlib import Path
 
 from orchestrator.cosim.files import atomic_write_json
-from orchestrator.study.common import REPO
+from orchestrator.resources import shown, source_tree_refusal
+from orchestrator.study.executor import check_scheduler
 from orchestrator.study.sarsa.options import (
     CHANNELS,
     PAPER_REDUCTION,
@@ -21,6 +22,7 @@ from orchestrator.study.sarsa.options import (
 from orchestrator.study.sarsa.run import refly_only, tune
 from orchestrator.study.sarsa.state import JSON_LAYOUT
 from orchestrator.study.verbs import (
+    RESULTS,
     add_options,
     given_options,
     new_out_dir,
@@ -81,7 +83,7 @@ def _report(s: dict, cmd: TuneCommand, out: Path) -> None:
               f"({s['reduction'][c]:+.2f} %; paper {PAPER_REDUCTION[c]:+.2f} %)")
     print(f"wall time {s['wall_time_s']:.0f} s")
     if cmd.update_defaults:
-        print(f"wrote {TUNED_PATH.relative_to(REPO)}: the copy `quadfmu reproduce` re-flies")
+        print(f"wrote {shown(TUNED_PATH)}: the copy `quadfmu reproduce` re-flies")
 
 
 def cmd_tune(args) -> int:
@@ -89,12 +91,18 @@ def cmd_tune(args) -> int:
     try:
         cmd = options_from_args(TuneCommand, args)
         options, settings = _options(args, cmd), _settings(args)
+        check_scheduler(cmd.scheduler)  # before anything is written
         if cmd.resume and not cmd.out:
             raise ValueError("--resume needs --out (the folder of the run to continue)")
         if cmd.refly_only and (cmd.resume or cmd.update_defaults):
             raise ValueError("--refly-only learns nothing: it takes neither --resume nor "
                          "--update-defaults")
-        out = Path(cmd.out) if cmd.out else new_out_dir(REPO / "results", "tune")
+        refusal = cmd.update_defaults and source_tree_refusal(
+            "--update-defaults", f"the tuned gains are written to --out DIR/tuned.json "
+            f"without it (the installed {TUNED_PATH.name} stays as shipped)")
+        if refusal:
+            raise ValueError(refusal)
+        out = Path(cmd.out) if cmd.out else new_out_dir(RESULTS, "tune")
         if cmd.resume and (out / "config.json").exists():
             options, settings = _resumed(args, out)
         if cmd.refly_only:

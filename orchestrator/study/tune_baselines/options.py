@@ -11,12 +11,12 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from orchestrator.study.common import REPO
+from orchestrator.resources import controller_data
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.verbs import option
 
 #: the committed gains file (read by the baseline laws)
-GAINS_FILE = REPO / "src" / "controller_fmu" / "data" / "baseline_gains.json"
+GAINS_FILE = controller_data("baseline_gains.json")
 LAWS = ("pid", "bs", "smc")
 #: unit of the penalties (module docstring), far above any flown J
 PENALTY = 10.0

@@ -13,14 +13,22 @@ from orchestrator.study.verbs import add_options, options_from_args
 
 
 def _cmd(args) -> int:
+    from orchestrator.resources import source_tree_refusal
+    from orchestrator.study.executor import check_scheduler
     from orchestrator.study.tune_baselines.procedure import tune
     from orchestrator.study.verbs import RESULTS, new_out_dir, usage_error
 
     out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "tune-baselines")
     try:
         opts = options_from_args(TuneOptions, args, out=str(out))
+        check_scheduler(opts.scheduler)  # before anything is written
     except ValueError as e:
         return usage_error(str(e))
+    refusal = opts.update_defaults and source_tree_refusal(
+        "--update-defaults", f"without it the tuned gains are written to "
+        f"{out}/baseline_gains.json only")
+    if refusal:
+        return usage_error(refusal)
     r = tune(opts)
     for law, s in r["summary"].items():
         print(f"{law}: J {s['J_placeholder']:.6f} -> {s['J_tuned']:.6f} m ({s['choice']})")
