@@ -12,6 +12,13 @@ Each FMU is built by pythonfmu from its thin script, then re-packed:
   ModelStructure
   that declares every output with ``dependencies=""`` both under
   ``Outputs`` and ``InitialUnknowns`` (no output feeds through);
+- ``binaries/linux64/<model>.so`` is quadfmu's loader (:mod:`orchestrator.fmubuild.loader`),
+  pythonfmu's library moves beside it as ``<model>.pythonfmu.so``, and
+  ``resources/quadfmu_requires.txt`` lists the modules beyond the standard library that
+  the FMU imports when it runs (numpy for some), which the loader checks in an interpreter
+  it starts (docs/hosts.md);
+- the slave script starts with a few lines that load ``fmu_base/boot.py`` from the FMU's
+  own folder (several FMUs in turn in one process: docs/hosts.md);
 - the zip has sorted entries, fixed times and permissions.
 
 A rebuild of unchanged sources is therefore byte-identical, and the
@@ -20,9 +27,13 @@ staleness test is a byte comparison.
 
 from __future__ import annotations
 
+import ast
 import importlib
 import io
+import json
+import os
 import shutil
+import subprocess
 import sys
 import tempfile
 import uuid
@@ -33,11 +44,55 @@ from pathlib import Path
 from fmu_base import bundle
 from fmu_base.ports import expand
 from orchestrator.cosim.files import atomic_write
+from orchestrator.fmubuild import loader
 from orchestrator.fmubuild.catalogue import FMUS, FmuSpec
 
 BUILD_OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True}
 DEFAULT_EXPERIMENT = {"startTime": "0", "stopTime": "10", "stepSize": "0.001"}
 ZIP_TIME = (1980, 1, 1, 0, 0, 0)
+#: the resources file listing the modules an FMU needs beyond the standard library
+REQUIRES_FILE = "quadfmu_requires.txt"
+#: where the loader and pythonfmu's library go in the FMU
+LINUX = "binaries/linux64/"
+
+#: the lines put at the head of every FMU's script (after its docstring and __future__)
+BOOT_PREFIX = """\
+def _quadfmu_adopt():  # docs/hosts.md, Several FMUs in one process
+    import importlib.util
+    import os
+    here = os.path.dirname(os.path.abspath(__file__))
+    path = os.path.join(here, "fmu_base", "boot.py")
+    spec = importlib.util.spec_from_file_location("_quadfmu_boot", path)
+    boot = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(boot)
+    boot.adopt()
+
+
+_quadfmu_adopt()
+del _quadfmu_adopt
+"""
+
+#: run in a fresh interpreter on an FMU's resources: which non-standard modules it imports
+#: when it is instantiated, initialised and stepped once
+_REQUIRES_PROBE = """\
+import json, os, sys
+before = set(sys.modules)
+module = __import__(sys.argv[1])
+cls = getattr(module, sys.argv[2])
+slave = cls(instance_name="probe", resources=sys.argv[3])
+slave.setup_experiment(0.0)
+slave.enter_initialization_mode()
+slave.exit_initialization_mode()
+slave.do_step(0.0, 1e-3)
+here = os.path.abspath(sys.argv[3]) + os.sep
+new = {m.split(".")[0] for m in set(sys.modules) - before}
+mods = []
+for m in sorted(new - set(sys.stdlib_module_names) - {"pythonfmu", "_distutils_hack"}):
+    f = getattr(sys.modules.get(m), "__file__", None)  # None: built in (cython_runtime)
+    if f and not os.path.abspath(f).startswith(here) and not m.startswith("_"):
+        mods.append(m)
+print(json.dumps(mods))
+"""
 
 
 def available() -> tuple[FmuSpec, ...]:
@@ -137,7 +192,8 @@ def rewrite_model_description(xml_bytes: bytes, cls, spec: FmuSpec, digest: str)
 
 def _guid_seed(spec: FmuSpec, digest: str) -> str:
     opts = ",".join(f"{k}={v}" for k, v in sorted(BUILD_OPTIONS.items()))
-    return f"quadfmu:{spec.name}:{digest}:{opts}:{_pythonfmu_version()}"
+    binary = loader.record().get("binary_sha256", "")
+    return f"quadfmu:{spec.name}:{digest}:{opts}:{_pythonfmu_version()}:loader={binary}"
 
 
 def _pythonfmu_version() -> str:
@@ -146,8 +202,43 @@ def _pythonfmu_version() -> str:
     return __version__
 
 
-def repack(raw: Path, dest: Path, md: bytes) -> None:
-    """Write ``raw``'s entries to ``dest`` sorted, with fixed times and modes."""
+def boot_script(text: str) -> str:
+    """A slave script with :data:`BOOT_PREFIX` after its docstring and __future__ imports."""
+    body = ast.parse(text).body
+    at = 0
+    for i, node in enumerate(body):
+        if i == 0 and isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant):
+            at = node.end_lineno
+        elif isinstance(node, ast.ImportFrom) and node.module == "__future__":
+            at = node.end_lineno
+        else:
+            break
+    lines = text.splitlines(keepends=True)
+    return "".join(lines[:at]) + "\n" + BOOT_PREFIX + "".join(lines[at:])
+
+
+def required_modules(spec: FmuSpec, resources: Path) -> list[str]:
+    """The modules beyond the standard library that the FMU imports when it runs.
+
+    Found by running its slave (instantiate, initialise, one step) in a fresh interpreter
+    on its staged resources, so what is listed is what is really imported.
+    """
+    env = {k: v for k, v in os.environ.items() if not k.startswith("PYTHON")}
+    proc = subprocess.run(
+        [sys.executable, "-c", _REQUIRES_PROBE, spec.script_name, spec.name, str(resources)],
+        capture_output=True, text=True, cwd=resources, env=env, timeout=300)
+    if proc.returncode != 0:
+        raise RuntimeError(f"{spec.name}: cannot tell which modules it needs: {proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def repack(raw: Path, dest: Path, md: bytes, requires: list[str] | None = None,
+           model: str | None = None) -> None:
+    """Write ``raw``'s entries to ``dest`` sorted, with fixed times and modes.
+
+    With ``model``, its ``binaries/linux64/<model>.so`` becomes the loader and pythonfmu's
+    library moves beside it; ``requires`` becomes ``resources/quadfmu_requires.txt``.
+    """
     entries = {}
     with zipfile.ZipFile(raw) as z:
         for info in z.infolist():
@@ -155,6 +246,12 @@ def repack(raw: Path, dest: Path, md: bytes) -> None:
                 continue
             entries[info.filename] = z.read(info)
     entries["modelDescription.xml"] = md
+    if model is not None:
+        so = f"{LINUX}{model}.so"
+        entries[f"{LINUX}{model}{loader.WRAPPER_SUFFIX}"] = entries.pop(so)
+        entries[so] = loader.committed_binary()
+    if requires is not None:
+        entries[f"resources/{REQUIRES_FILE}"] = "".join(f"{m}\n" for m in requires).encode()
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w") as z:
         for name in sorted(entries):
@@ -180,7 +277,8 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
         dirs, digest = stage_bundle(stage)
         (stage / bundle.DIGEST_FILE).write_text(digest + "\n")
         script = stage / f"{spec.script_name}.py"
-        shutil.copyfile(Path(importlib.import_module(spec.module).__file__), script)
+        source = Path(importlib.import_module(spec.module).__file__).read_text()
+        script.write_text(boot_script(source))
         raw_dir = tmp / "raw"
         old_path = list(sys.path)
         try:
@@ -195,7 +293,7 @@ def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
         with zipfile.ZipFile(raw) as z:
             md = rewrite_model_description(z.read("modelDescription.xml"), cls, spec, digest)
         dest = out_dir / f"{spec.name}.fmu"
-        repack(Path(raw), dest, md)
+        repack(Path(raw), dest, md, required_modules(spec, stage), spec.name)
     return dest
 
 

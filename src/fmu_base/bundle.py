@@ -15,8 +15,8 @@ import hashlib
 import sys
 from pathlib import Path
 
-PACKAGES = ("fmu_base", "plant_fmu", "controller_fmu")
-DIGEST_FILE = "quadfmu_bundle.txt"
+from .boot import DIGEST_FILE, PACKAGES  # noqa: F401 (one source: boot imports nothing)
+
 SUFFIXES = (".py", ".json")
 
 _loaded_digest: str | None = None
@@ -74,10 +74,11 @@ def check(resources: str | None, fmu_name: str) -> None:
     expected = f.read_text().strip()
     got = loaded_digest()
     if got != expected:
-        where = ", ".join(str(d) for d in loaded_package_dirs())
+        where = ", ".join(sorted({str(d.parent) for d in loaded_package_dirs()}))
         raise RuntimeError(
-            f"{fmu_name}: refusing to start: this FMU bundles quadfmu code {expected[:12]}, "
-            f"but this process has already loaded a different build {got[:12]} from {where}. "
+            f"{fmu_name}: refusing to start: this FMU (folder {resources}) bundles quadfmu "
+            f"code {expected[:12]}, but this process has already loaded a different build "
+            f"{got[:12]} from {where}. "
             "Load FMUs built from the same quadfmu sources into one process "
             "(rebuild them with 'quadfmu build'), or run them in separate processes."
         )
