@@ -60,12 +60,19 @@ BOOT_PREFIX = """\
 def _quadfmu_adopt():  # docs/hosts.md, Several FMUs in one process
     import importlib.util
     import os
-    here = os.path.dirname(os.path.abspath(__file__))
-    path = os.path.join(here, "fmu_base", "boot.py")
+    import sys
+    # this folder, or (when pythonfmu runs this text again in a module imported from an
+    # FMU folder since removed) the folder pythonfmu has just put first on sys.path
+    for here in (os.path.dirname(os.path.abspath(__file__)), sys.path[0] if sys.path else ""):
+        path = os.path.join(here, "fmu_base", "boot.py")
+        if os.path.isfile(path):
+            break
+    else:
+        return
     spec = importlib.util.spec_from_file_location("_quadfmu_boot", path)
     boot = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(boot)
-    boot.adopt()
+    boot.adopt(__name__, getattr(__spec__, "_initializing", True))
 
 
 _quadfmu_adopt()

@@ -10,6 +10,8 @@ never taken from ``sys.modules``) before it imports anything of theirs:
 - none of the bundled packages loaded: nothing to do;
 - a package loaded from a folder that no longer exists: it is dropped from ``sys.modules``,
   and this FMU imports it afresh from its own folder;
+- the script module itself leaves ``sys.modules`` once pythonfmu has taken its class, so
+  the next instantiation, perhaps of a copy of this FMU in another folder, imports its own;
 - loaded from a folder that still exists: they stay; the same-build guard
   (:mod:`fmu_base.bundle`) then refuses this FMU if that folder holds another build.
 
@@ -47,8 +49,18 @@ def loaded_homes() -> set[str]:
     return homes
 
 
-def adopt() -> list[str]:
+def adopt(script: str | None = None, importing: bool = True) -> list[str]:
     """Drop the bundled packages from ``sys.modules`` whose folders are gone.
+
+    Parameters
+    ----------
+    script : str, optional
+        The name of the FMU's script module.
+    importing : bool
+        False when pythonfmu runs the script's text again in the module it has just imported
+        (its ``findClass`` does, at every ``fmi2Instantiate``): the script module then leaves
+        ``sys.modules``, so the next instantiation imports it afresh from its own FMU's
+        folder instead of reusing a class from another folder.
 
     Returns
     -------
@@ -65,6 +77,8 @@ def adopt() -> list[str]:
     # by the same-build guard if not
     dropped = [n for n in list(sys.modules)
                if any(n == p or n.startswith(p + ".") for p in gone)]
+    if script and not importing and script in sys.modules:
+        dropped.append(script)
     for n in dropped:
         del sys.modules[n]
     return dropped
