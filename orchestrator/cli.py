@@ -24,7 +24,7 @@ DEFAULT_ASSEMBLY = PAPER_ASSEMBLY
 
 # -- build ------------------------------------------------------------------
 def cmd_build(args) -> int:
-    from orchestrator.fmubuild import build
+    from orchestrator.fmubuild import build, loader
     from orchestrator.resources import source_tree_refusal
 
     if args.out is None:
@@ -33,6 +33,19 @@ def cmd_build(args) -> int:
         if refusal:
             return usage_error(refusal)
     out = Path(args.out) if args.out is not None else FMU_DIR
+    try:
+        if args.loader:
+            refusal = source_tree_refusal("build --loader (into orchestrator/fmubuild/loader/)",
+                                          "the loader is recompiled in a checkout only")
+            if refusal:
+                return usage_error(refusal)
+            rec = loader.compile_loader()
+            print(f"compiled {loader.BINARY} ({rec['compiler']}; sha256 "
+                  f"{rec['binary_sha256'][:16]}); commit it with {loader.RECORD.name}")
+        loader.committed_binary()  # refuse a stale loader before building anything
+    except loader.LoaderError as e:
+        print(f"quadfmu build: {e}", file=sys.stderr)
+        return 1
     paths = build.build_all(out, names=args.only or None,
                             progress=lambda p: print(f"built {p}"))
     bad = 0
@@ -314,6 +327,9 @@ def make_parser() -> argparse.ArgumentParser:
                    help="output folder (default: fmus/ of the checkout; an installed copy "
                         "needs --out)")
     b.add_argument("--only", nargs="*", help="build only these FMUs (by name)")
+    b.add_argument("--loader", action="store_true",
+                   help="first recompile the C loader every FMU's binary starts with "
+                        "(needs a C compiler; docs/hosts.md), then build")
     b.set_defaults(func=cmd_build)
 
     i = sub.add_parser("info", help="ports, units, parameters and defaults of an FMU")

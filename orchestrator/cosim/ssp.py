@@ -5,8 +5,8 @@
 connectors, the connections, one inline parameter binding per component, the units of the
 connectors, the default experiment) and the FMUs under ``resources/``. What SSP 1.0 has no
 element for is kept in ``org.quadfmu`` annotations: the base step, the ordering and the
-Gauss-Seidel order, the record patterns (system level), and each component's role and
-``every`` (component level). The archive is deterministic: the same assembly and FMUs give
+Gauss-Seidel order, the record patterns (system level), and each component's role,
+``every`` and ``feedthrough`` (component level). The archive is deterministic: the same assembly and FMUs give
 the same bytes.
 
 :func:`read_ssp` reads an archive back into an Assembly (extracted once into a cache folder
@@ -276,7 +276,8 @@ def dumps_ssd(assembly: Assembly) -> bytes:
                 type_ = _ssp_type(info.variables[pname].type)
                 par = ET.SubElement(plist, _q("ssv", "Parameter"), {"name": pname})
                 ET.SubElement(par, _q("ssv", type_), {"value": _format_value(value, type_)})
-        attrib = {"every": str(comp.every)}
+        attrib = {"every": str(comp.every),
+                  "feedthrough": "true" if comp.feedthrough else "false"}
         if comp.role:
             attrib["role"] = comp.role
         _annotation(element, "ssd", "Component", attrib)
@@ -600,7 +601,7 @@ class _Reader:
         connectors = self.connectors(next(iter(parts["ssd:Connectors"]), None), where)
         params = self.bindings(next(iter(parts["ssd:ParameterBindings"]), None), where)
         ours = self.annotations(next(iter(parts["ssd:Annotations"]), None), "Component")
-        role, every = "", 1
+        role, every, feedthrough = "", 1, True
         if ours is not None:
             role = ours.get("role", "")
             try:
@@ -611,8 +612,13 @@ class _Reader:
                 raise AssemblyError(f"{self.archive}: {where}: every = "
                                     f"{ours.get('every')!r}: 'every' must be an integer "
                                     ">= 1") from None
+            flag = ours.get("feedthrough", "true")
+            if flag not in ("true", "false"):
+                raise AssemblyError(f"{self.archive}: {where}: feedthrough = {flag!r}: "
+                                    "'feedthrough' must be 'true' or 'false'")
+            feedthrough = flag == "true"
         comp = Component(name, str(fmu.relative_to(self.base).as_posix()), role, every,
-                         {}, elem.get("description", ""))
+                         {}, elem.get("description", ""), feedthrough)
         return comp, params, connectors
 
     # -- the document ----------------------------------------------------------------

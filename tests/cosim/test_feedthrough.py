@@ -226,3 +226,32 @@ def test_fmus_without_feedthrough_cost_no_extra_call(fmus):
     assert [(op.kind, op.component, op.names) for op in checked.step_propagation] == [
         ("set", "f1", ("u",)), ("get", "f1", ("y",)), ("set", "f2", ("u",)),
         ("get", "f2", ("y",))]
+
+
+def test_ssp_keeps_every_component_setting(fmus, tmp_path):
+    """TOML -> SSP -> TOML gives the same assembly: ``feedthrough = false``, ``every`` and the
+    role travel in our component annotation, so the exported loop runs as the TOML does
+    (export-ssp dropped ``feedthrough``, and the SSP was refused as an algebraic loop)."""
+    from orchestrator.cosim.assembly import write_assembly
+    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.ssp import write_ssp
+
+    comps = (Component("a", fmus["feednodeps"].name, role="left"),
+             Component("b", fmus["feednodeps"].name, role="right", every=2, feedthrough=False))
+    asm = Assembly(
+        name="nodeps",
+        experiment=Experiment(step=0.5, t_end=2.0, ordering="jacobi"),
+        components=comps,
+        connections=(Connection("a", "b", (("w", "u"),)), Connection("b", "a", (("w", "u"),))),
+        fmu_dir=fmus["feednodeps"].parent,
+    )
+    toml = write_assembly(asm, tmp_path / "nodeps.toml")
+    from_toml = load_assembly(toml)
+    back = load_assembly(write_ssp(from_toml, tmp_path / "nodeps.ssp"))
+    assert [(c.name, c.role, c.every, c.feedthrough) for c in back.components] == [
+        ("a", "left", 1, True), ("b", "right", 2, False)]
+    again = load_assembly(write_assembly(back, tmp_path / "again.toml"))
+    assert again.components == from_toml.components
+    assert again.connections == from_toml.connections
+    assert again.experiment == from_toml.experiment
+    np.testing.assert_array_equal(run(back)["b.w"], run(from_toml)["b.w"])
