@@ -151,8 +151,8 @@ static void report(const fmi2CallbackFunctions *f, fmi2String instance, const ch
 }
 
 static const char HOW_TO[] =
-    "Point the FMU at an interpreter with the environment variable QUADFMU_PYTHON (a python "
-    "executable, e.g. a virtual environment's bin/python; Python 3.10 to 3.14, built with a "
+    "To choose the interpreter, set the environment variable QUADFMU_PYTHON to a python "
+    "executable (e.g. a virtual environment's bin/python; Python 3.10 to 3.14, built with a "
     "shared libpython)";
 
 /* ---------------------------------------------------------------------------------------
@@ -434,7 +434,8 @@ static int run_probe(const char *python, char *const *required, struct probe *pr
                 *eq = '\0';
                 probe_field(pr, key, eq + 1);
             }
-        } else if (o + strlen(line) + 3 < sizeof pr->output) {
+        } else if (line[0] != ' ' && o + strlen(line) + 3 < sizeof pr->output) {
+            /* Python's own report: its indented details (the path configuration) left out */
             o += (size_t)snprintf(pr->output + o, sizeof pr->output - o, "%s%s", o ? " | " : "",
                                   line);
         }
@@ -484,7 +485,7 @@ static int host_python_running(void)
 }
 
 /* An interpreter, reused or started; 1 when one runs and py is filled. */
-static int ensure_python(const char *resources, const char *model, char *err, size_t nerr)
+static int ensure_python(const char *resources, char *err, size_t nerr)
 {
     if (python_ready) return 1;
     if (host_python_running()) {
@@ -527,10 +528,11 @@ static int ensure_python(const char *resources, const char *model, char *err, si
         if (!on_path("python3", python, sizeof python)) {
             const char *path = getenv("PATH");
             snprintf(err, nerr,
-                     "%s needs a Python interpreter and found none: this host runs no Python, "
-                     "QUADFMU_PYTHON is not set and there is no python3 on PATH (%s). "
-                     "Install Python 3.10 to 3.14 with numpy, or %s.",
-                     model, path ? path : "PATH is not set", HOW_TO);
+                     "this FMU needs a Python interpreter and found none: this host runs no "
+                     "Python, QUADFMU_PYTHON is not set and there is no python3 on PATH (%s). "
+                     "Install Python 3.10 to 3.14 (with numpy for the plant, PositionASMC and "
+                     "AttitudeMFISMC). %s.",
+                     path ? path : "PATH is not set", HOW_TO);
             goto done;
         }
     }
@@ -564,9 +566,10 @@ static int ensure_python(const char *resources, const char *model, char *err, si
     }
     if (pr.missing[0]) {
         snprintf(err, nerr,
-                 "%s needs the Python module(s) %s, which %s (from %s, prefix %s) cannot import: "
-                 "install them there (python -m pip install %s), or %s.",
-                 model, pr.missing, pr.executable, from, pr.prefix, pr.missing, HOW_TO);
+                 "this FMU needs the Python module(s) %s, which %s (from %s, prefix %s) cannot "
+                 "import: install them there (%s -m pip install %s), or choose another "
+                 "interpreter. %s.",
+                 pr.missing, pr.executable, from, pr.prefix, pr.executable, pr.missing, HOW_TO);
         goto done;
     }
     if (h == NULL) {
@@ -763,7 +766,7 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType,
                "read: extract it elsewhere", model, resources);
         return NULL;
     }
-    if (!ensure_python(resources, model, err, sizeof err) || !load_wrapper(err, sizeof err)) {
+    if (!ensure_python(resources, err, sizeof err) || !load_wrapper(err, sizeof err)) {
         report(functions, instanceName, "%s: %s", model, err);
         return NULL;
     }

@@ -2,7 +2,7 @@
  * dlopen(RTLD_NOW | RTLD_LOCAL), no libpython linked or preloaded. The tests compile it against
  * fmpy's FMI 2 headers (tests/exchange/test_hosts.py).
  *
- *   qf_c_host [--threads] JOB [JOB ...]
+ *   qf_c_host [--threads] [--print-prefix] JOB [JOB ...]
  *
  * JOB is one argument, fields separated by '|':
  *   unzipped FMU folder | model identifier | GUID | t_end | step | output CSV | vr,vr,...
@@ -10,7 +10,9 @@
  * --threads each in its own thread, all calling fmi2Instantiate at the same moment.
  * Time follows fmpy.simulate_fmu: t_k = k * step, each step from t_k to t_{k+1}; the outputs
  * (Real value references) are written after initialisation and after every step with 17
- * significant digits. Exit 0 when every job ran, 1 otherwise.
+ * significant digits. With --print-prefix, after the jobs it prints the sys.prefix of the
+ * interpreter the FMUs started (through the symbols the loader made global). Exit 0 when
+ * every job ran, 1 otherwise.
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -129,12 +131,26 @@ static int parse(char *arg, struct job *j, int index)
     return 1;
 }
 
+static void print_prefix(void)
+{
+    int (*ensure)(void) = (int (*)(void))dlsym(RTLD_DEFAULT, "PyGILState_Ensure");
+    void (*release)(int) = (void (*)(int))dlsym(RTLD_DEFAULT, "PyGILState_Release");
+    int (*run)(const char *) = (int (*)(const char *))dlsym(RTLD_DEFAULT, "PyRun_SimpleString");
+    if (!ensure || !release || !run) {
+        printf("no Python in this process\n");
+        return;
+    }
+    int g = ensure();
+    run("import sys; print('sys.prefix=' + sys.prefix, flush=True)");
+    release(g);
+}
+
 int main(int argc, char **argv)
 {
-    int first = 1;
-    if (argc > 1 && strcmp(argv[1], "--threads") == 0) {
-        use_barrier = 1;
-        first = 2;
+    int first = 1, prefix = 0;
+    for (; first < argc && strncmp(argv[first], "--", 2) == 0; first++) {
+        if (strcmp(argv[first], "--threads") == 0) use_barrier = 1;
+        else if (strcmp(argv[first], "--print-prefix") == 0) prefix = 1;
     }
     int n = argc - first;
     if (n < 1) {
@@ -160,6 +176,8 @@ int main(int argc, char **argv)
     int ok = 1;
     for (int i = 0; i < n; i++) ok = ok && jobs[i].ok;
     free(jobs);
+    fflush(stdout);
+    if (prefix) print_prefix();
     printf("%s\n", ok ? "all jobs ran" : "a job failed");
     return ok ? 0 : 1;
 }
