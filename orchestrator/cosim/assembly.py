@@ -909,22 +909,28 @@ def fmu_build(path: Path) -> str | None:
     return None
 
 
-def _check_builds(infos: Mapping[str, FMUInfo]) -> None:
-    """Refuse FMUs of different quadfmu builds taken from different folders (an FMU
-    missing from ``--fmu-dir`` filled in from the packaged ones, say), naming both."""
-    folders = {Path(info.path).parent for info in infos.values()}
-    if len(folders) < 2:
+def _check_builds(assembly: Assembly, infos: Mapping[str, FMUInfo]) -> None:
+    """Refuse FMUs of different quadfmu builds found in different places of the look-up
+    (:func:`fmu_places`): an FMU missing from the assembly's folder filled in from the
+    packaged ones, of another build than those found there; naming both files."""
+    packaged = {c.name for c in assembly.components
+                if len(fmu_places(assembly, c.fmu)) > 1
+                and Path(infos[c.name].path) == fmu_places(assembly, c.fmu)[1][0]}
+    if not packaged:
         return
-    found = [(comp, Path(info.path), fmu_build(Path(info.path)))
+    found = [(comp, Path(info.path), fmu_build(Path(info.path)), comp in packaged)
              for comp, info in infos.items()]
     found = [f for f in found if f[2] is not None]
-    clash = next(((a, b) for i, a in enumerate(found) for b in found[i + 1:]
-                  if a[1].parent != b[1].parent and a[2] != b[2]), None)
+    clash = next(((a, b) for a in found for b in found
+                  if a[3] and not b[3] and a[2] != b[2]), None)
     if clash is not None:
-        (c1, p1, b1), (c2, p2, b2) = clash
+        (c1, p1, b1, _), (c2, p2, b2, _) = clash
+        where = assembly.fmu_dir_origin or "the assembly's fmu_dir"
         raise AssemblyError(
-            f"FMUs of different builds: component {c1!r} flies {p1} (build {b1[:12]}), "
-            f"component {c2!r} flies {p2} (build {b2[:12]}); put every FMU in one folder "
+            f"FMUs of different builds: component {c2!r} flies {p2} (build {b2[:12]}, "
+            f"found in {where}), "
+            f"component {c1!r} flies {p1} (build {b1[:12]}, quadfmu's packaged FMUs, "
+            f"since {p1.name} is not in {assembly.fmu_dir}); put every FMU in one folder "
             f"(--fmu-dir DIR) or rebuild them together (quadfmu build --out DIR)"
         )
 
@@ -1257,7 +1263,7 @@ def _check(assembly: Assembly) -> CheckedAssembly:
         raise AssemblyError(f"assembly {assembly.name!r}: duplicate component names")
     infos = {c.name: _info_or_error(locate_fmu(assembly, c.fmu, c.name), c.name)
              for c in assembly.components}
-    _check_builds(infos)
+    _check_builds(assembly, infos)
     parameters = {c.name: _start_values(c, infos[c.name]) for c in assembly.components}
     sources = _sources(assembly, infos)
     order = _check_order(assembly)

@@ -29,15 +29,20 @@ runs them this way::
 
 from __future__ import annotations
 
+import ipaddress
+import itertools
 import logging
 import os
+import re
 import shutil
 import signal
+import socket
 import tempfile
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 
-__all__ = ["Executor", "ExecutorOptions", "Outcome", "default_workers", "remove_scratch"]
+__all__ = ["Executor", "ExecutorOptions", "Outcome", "SchedulerAddressError", "check_scheduler",
+           "default_workers", "parse_address", "remove_scratch"]
 
 
 #: Dask configuration of the LocalCluster's workers (see :meth:`Executor.__enter__`)
@@ -47,6 +52,108 @@ WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 def default_workers() -> int:
     """The number of cores of this machine (at least 1)."""
     return max(1, os.cpu_count() or 1)
+
+
+#: The schemes a scheduler address may have: Dask's network transports (``inproc://`` is
+#: in-process only, ``ucx://`` needs a library we do not ship).
+SCHEMES = ("tcp", "tls")
+#: Where the LocalCluster's scheduler, workers, nannies and dashboard listen (loopback;
+#: :attr:`ExecutorOptions.host` is the one way to listen elsewhere).
+LOOPBACK = "127.0.0.1"
+#: Tasks submitted ahead of the results (at least; 4 per worker on larger clusters):
+#: :meth:`Executor.as_completed` streams its items, so a study of millions of runs
+#: holds only this many on the client and the scheduler at a time.
+WINDOW = 512
+_HOST = re.compile(r"[A-Za-z0-9]([A-Za-z0-9.-]*[A-Za-z0-9])?")
+
+
+class SchedulerAddressError(ValueError):
+    """A ``--scheduler`` address that is malformed or that nothing answers at."""
+
+
+def parse_address(address: str, flag: str = "--scheduler") -> tuple[str, str, int]:
+    """``(scheme, host, port)`` of a scheduler address ``tcp://HOST:PORT`` or ``tls://...``.
+
+    An IPv6 host is written in brackets (``tcp://[::1]:8786``). The port is required.
+
+    Raises
+    ------
+    SchedulerAddressError
+        Naming ``flag``, the value and the rule.
+    """
+    def bad(rule: str):
+        return SchedulerAddressError(f"{flag} = {address!r}: {rule}")
+
+    if not isinstance(address, str) or "://" not in address:
+        raise bad("must be an address such as tcp://HOST:PORT or tls://HOST:PORT")
+    scheme, _, rest = address.partition("://")
+    if scheme not in SCHEMES:
+        raise bad(f"the scheme {scheme!r} is not one of {', '.join(s + '://' for s in SCHEMES)}"
+                  " (the transports a scheduler on another process is reached by)")
+    if any(c in rest for c in "/?#@ \t"):
+        raise bad("must be HOST:PORT after the scheme, with no path, user or spaces")
+    if rest.startswith("["):
+        end = rest.find("]")
+        if end < 0:
+            raise bad("an IPv6 host in '[' must be closed by ']'")
+        host, tail = rest[1:end], rest[end + 1:]
+        try:
+            ipaddress.IPv6Address(host)
+        except ValueError:
+            raise bad(f"{host!r} in brackets is not an IPv6 address") from None
+        if not tail.startswith(":"):
+            raise bad("must give a port: tcp://[HOST]:PORT")
+        port_text = tail[1:]
+    else:
+        host, sep, port_text = rest.rpartition(":")
+        if not sep:
+            raise bad("must give a port: tcp://HOST:PORT")
+        if ":" in host:
+            raise bad("an IPv6 host must be written in brackets: tcp://[::1]:PORT")
+        if not host:
+            raise bad("gives no host")
+        if not _HOST.fullmatch(host):
+            raise bad(f"the host {host!r} is not a host name or an IPv4 address")
+    if not (port_text.isascii() and port_text.isdigit()) or not 1 <= int(port_text) <= 65535:
+        raise bad(f"the port {port_text!r} must be an integer from 1 to 65535")
+    return scheme, host, int(port_text)
+
+
+def connect_timeout() -> float:
+    """Dask's connect timeout, s (``distributed.comm.timeouts.connect``, 30 s by default)."""
+    import dask
+    from dask.utils import parse_timedelta
+
+    return float(parse_timedelta(dask.config.get("distributed.comm.timeouts.connect"), "s"))
+
+
+def check_scheduler(address: str | None, flag: str = "--scheduler") -> None:
+    """Refuse a scheduler address that is malformed or that nothing listens at.
+
+    A verb calls this before it writes anything, so a wrong address leaves no file
+    behind. The probe opens one TCP connection to HOST:PORT (and closes it) within Dask's
+    connect timeout (:func:`connect_timeout`); the executor's own connection comes later.
+
+    Raises
+    ------
+    SchedulerAddressError
+        Naming ``flag``, the address and the reason.
+    """
+    if address is None:
+        return
+    _, host, port = parse_address(address, flag)
+    timeout = connect_timeout()
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except TimeoutError:
+        raise SchedulerAddressError(
+            f"{flag} = {address!r}: nothing answered within {timeout:g} s (Dask's connect "
+            "timeout, distributed.comm.timeouts.connect); is the scheduler running and "
+            "reachable?") from None
+    except OSError as e:
+        raise SchedulerAddressError(
+            f"{flag} = {address!r}: cannot connect ({e.strerror or e}); is the scheduler "
+            "running there?") from None
 
 
 @dataclass(frozen=True)
@@ -59,26 +166,44 @@ class ExecutorOptions:
         LocalCluster processes (None: :func:`default_workers`); 1 runs in this process.
         Ignored with ``scheduler``.
     scheduler : str or None
-        Address of a running scheduler (``tcp://HOST:PORT``, ``tls://...``).
+        Address of a running scheduler (``tcp://HOST:PORT``, ``tls://...``; checked by
+        :func:`parse_address`).
     retries : int
         Dask task retries of a run that raised.
     dashboard : bool
-        Serve the LocalCluster's dashboard (on a free port).
+        Serve the LocalCluster's dashboard (on a free port of ``host``).
+    host : str
+        The IP address the LocalCluster's scheduler, workers, nannies and dashboard
+        listen on: loopback (:data:`LOOPBACK`) unless set here, the only way to listen
+        elsewhere (docs/sweep.md, What runs where).
     """
 
     workers: int | None = None
     scheduler: str | None = None
     retries: int = 2
     dashboard: bool = True
+    host: str = LOOPBACK
 
     def __post_init__(self):
         if self.workers is not None and (isinstance(self.workers, bool) or self.workers < 1):
             raise ValueError(f"workers = {self.workers!r}: must be an integer >= 1")
         if self.retries < 0:
             raise ValueError(f"retries = {self.retries!r}: must be >= 0")
-        if self.scheduler is not None and "://" not in self.scheduler:
-            raise ValueError(f"scheduler = {self.scheduler!r}: must be an address such as "
-                             "tcp://HOST:PORT or tls://HOST:PORT")
+        if self.scheduler is not None:
+            parse_address(self.scheduler)
+        try:
+            ipaddress.ip_address(self.host)
+        except ValueError:
+            raise ValueError(f"host = {self.host!r}: must be an IP address (default "
+                             f"{LOOPBACK}, loopback)") from None
+
+
+def is_cancelled(error: BaseException | None) -> bool:
+    """True for a task's cancellation (by us, or by a scheduler connection that was lost)."""
+    from concurrent.futures import CancelledError
+
+    return isinstance(error, CancelledError) or \
+        type(error).__name__ in ("FutureCancelledError", "CancelledError")
 
 
 @dataclass(frozen=True)
@@ -103,6 +228,11 @@ def remove_scratch() -> None:
     for folder in list(_SCRATCH):
         shutil.rmtree(folder, ignore_errors=True)
         _SCRATCH.discard(folder)
+
+
+def _bracketed(host: str) -> str:
+    """An IP address as an address's host part (IPv6 in brackets)."""
+    return f"[{host}]" if ":" in host else host
 
 
 def _start_cluster(o: ExecutorOptions, scratch: str):
@@ -130,13 +260,36 @@ def _start_cluster(o: ExecutorOptions, scratch: str):
         with dask.config.set({"temporary-directory": scratch}):  # the scheduler's too
             return LocalCluster(
                 n_workers=o.workers or default_workers(), threads_per_worker=1,
-                processes=True, host="127.0.0.1",
-                # loopback only: ":0" bound the dashboard to every interface
-                dashboard_address="127.0.0.1:0" if o.dashboard else None,
+                processes=True, host=o.host,
+                # the same host: ":0" bound the dashboard to every interface. The
+                # scheduler always has an HTTP server (/health, /metrics): on a free port
+                # of the host; the dashboard's pages only with bokeh (without it Dask's
+                # would serve only "needs bokeh")
+                dashboard_address=f"{_bracketed(o.host)}:0",
+                scheduler_kwargs={"dashboard": bool(o.dashboard and dashboard_available())},
                 silence_logs=logging.ERROR, local_directory=scratch)
     finally:
         if blocked:
             signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+#: the bokeh Dask's dashboard needs (``pip install "quadfmu[dashboard]"``)
+DASHBOARD_BOKEH = (3, 1)
+
+
+def dashboard_available() -> bool:
+    """Whether a LocalCluster can serve Dask's dashboard: bokeh >= 3.1 imports (the
+    optional extra ``quadfmu[dashboard]``). Without it no dashboard is started and no
+    link is printed (docs/sweep.md)."""
+    try:
+        import bokeh
+    except ImportError:
+        return False
+    try:
+        parts = tuple(int(p) for p in str(bokeh.__version__).split(".")[:2])
+    except (AttributeError, ValueError):
+        return False
+    return parts >= DASHBOARD_BOKEH
 
 
 class Executor:
@@ -159,7 +312,8 @@ class Executor:
         self.client = None
         self.cluster = None
         self._scratch: str | None = None
-        self._pending: list = []
+        self._log_level: int | None = None
+        self._pending: dict = {}  # the running as_completed's tasks: key: (index, future)
 
     # -- life cycle -----------------------------------------------------------------
     @property
@@ -173,8 +327,11 @@ class Executor:
         """The Dask dashboard's address (None in-process or without a dashboard)."""
         if self.client is None:
             return None
+        if self.cluster is not None and not (self.options.dashboard
+                                             and dashboard_available()):
+            return None
         try:
-            return self.client.dashboard_link
+            return self.client.dashboard_link or None
         except Exception:
             return None
 
@@ -191,6 +348,12 @@ class Executor:
         try:
             if o.scheduler is not None:
                 import dask
+
+                # a lost scheduler is ours to report (the lost runs, the --resume
+                # command): distributed's client would log a traceback for it
+                client_log = logging.getLogger("distributed.client")
+                self._log_level = client_log.level
+                client_log.setLevel(logging.CRITICAL)
 
                 try:  # Dask's own connect timeout (30 s unless configured)
                     timeout = dask.config.get("distributed.comm.timeouts.connect")
@@ -215,7 +378,13 @@ class Executor:
 
     def close(self) -> None:
         """Cancel what is pending, close the client and the cluster (idempotent)."""
-        pending, self._pending = self._pending, []
+        if self.in_process:
+            plugins, self.plugins = self.plugins, ()
+            for plugin in plugins:
+                teardown = getattr(plugin, "teardown", None)
+                if teardown is not None:
+                    teardown(None)
+        pending, self._pending = [f for _, f in self._pending.values()], {}
         client, self.client = self.client, None
         cluster, self.cluster = self.cluster, None
         if client is not None:
@@ -233,6 +402,9 @@ class Executor:
                 cluster.close(timeout=20)
             except Exception:
                 pass
+        if self._log_level is not None:
+            logging.getLogger("distributed.client").setLevel(self._log_level)
+            self._log_level = None
         scratch, self._scratch = self._scratch, None
         if scratch is not None:
             shutil.rmtree(scratch, ignore_errors=True)
@@ -245,16 +417,21 @@ class Executor:
         return len(self.client.scheduler_info(n_workers=-1).get("workers", {}))
 
     # -- running --------------------------------------------------------------------
-    def as_completed(self, fn: Callable, items: Sequence, key: str = "task",
-                     ) -> Iterator[tuple[int, Outcome]]:
+    def as_completed(self, fn: Callable, items: Iterable, key: str = "task",
+                     window: int | None = None) -> Iterator[tuple[int, Outcome]]:
         """Run ``fn(item)`` for every item; yield ``(index, Outcome)`` as they finish.
 
-        Leaving the loop early (an exception, a ``KeyboardInterrupt``, ``break``) cancels
-        the tasks not yet finished.
+        ``items`` is consumed lazily: at most ``window`` tasks are submitted ahead
+        (default: :data:`WINDOW`, or 4 per worker when that is more), and the next item is
+        taken as a task finishes, so an iterator of millions of items is never held in
+        memory. A task the scheduler cancelled (its connection lost, a scheduler that
+        died) is yielded with its cancellation as its error, and no further item is
+        submitted. Leaving the loop early (an exception, a ``KeyboardInterrupt``,
+        ``break``) cancels the tasks not yet finished.
         """
-        items = list(items)
+        it = iter(items)
         if self.in_process:
-            for i, x in enumerate(items):
+            for i, x in enumerate(it):
                 try:
                     yield i, Outcome(fn(x))
                 except Exception as exc:  # a task's failure is its outcome
@@ -262,30 +439,53 @@ class Executor:
             return
         from distributed import as_completed as dask_as_completed
 
-        futures = self.client.map(fn, items, pure=False, retries=self.options.retries,
-                                  key=[f"{key}-{i}-{os.urandom(4).hex()}"
-                                       for i in range(len(items))])
-        index = {f.key: i for i, f in enumerate(futures)}
-        self._pending = list(futures)
-        done: set = set()
+        if window is None:
+            window = max(WINDOW, 4 * self.n_workers())
+        count = itertools.count()
+        tag = os.urandom(4).hex()
+        inflight: dict = {}  # key: (index, future)
+        self._pending = inflight
+
+        def submit():
+            for x in it:
+                i = next(count)
+                fut = self.client.submit(fn, x, pure=False, retries=self.options.retries,
+                                         key=f"{key}-{i}-{tag}")
+                inflight[fut.key] = (i, fut)
+                return fut
+            return None
+
+        first = []
+        for _ in range(window):
+            fut = submit()
+            if fut is None:
+                break
+            first.append(fut)
+        stream = dask_as_completed(first)
+        cancelled = False
         try:
-            for fut in dask_as_completed(futures):
-                i = index[fut.key]
-                done.add(i)
+            for fut in stream:
+                i, _ = inflight.pop(fut.key)
                 try:
                     outcome = Outcome(fut.result())
                 except Exception as exc:
                     outcome = Outcome(error=exc)
+                    cancelled = cancelled or is_cancelled(exc)
                 fut.release()
+                if not cancelled:
+                    nxt = submit()
+                    if nxt is not None:
+                        stream.add(nxt)
                 yield i, outcome
         finally:
-            rest = [f for j, f in enumerate(futures) if j not in done]
+            rest = [f for _, f in inflight.values()]
+            inflight.clear()
             if rest and self.client is not None:
                 try:
                     self.client.cancel(rest, force=True)
                 except Exception:
                     pass
-            self._pending = []
+            self._pending = {}
 
     def map(self, fn: Callable, items: Sequence,
             progress: Callable[[int, int, object], None] | None = None) -> list:

@@ -21,7 +21,15 @@ __all__ = ["bootstrap_median", "paired", "percentiles", "write_report"]
 
 BOOTSTRAP = 2000
 WORST = 3
+#: below this many successful draws the report calls its percentiles and intervals rough
+ROUGH_BELOW = 20
 _BOOT_KEY = 0xB007
+
+
+def _quoted(path: Path) -> str:
+    import shlex
+
+    return shlex.quote(str(path))
 
 
 def _values(rows, variant, metric):
@@ -73,12 +81,24 @@ def _fmt(x) -> str:
     return f"{x:.4g}" if isinstance(x, float) else str(x)
 
 
+def _shown(metric: str, value):
+    """A metric's value and unit as the report shows them (angles in degrees; runs.csv
+    keeps radians): :func:`orchestrator.study.report.for_people`."""
+    from orchestrator.study.report import for_people, metric_unit
+
+    return for_people(value, metric_unit(metric))
+
+
+def _unit(metric: str) -> str:
+    return _shown(metric, 0.0)[1]
+
+
 def _boxplot(rows, variants, metric, path: Path) -> None:
     from orchestrator.study.report import pyplot
 
     plt = pyplot()
 
-    data = [_values(rows, v, metric) for v in variants]
+    data = [_shown(metric, _values(rows, v, metric))[0] for v in variants]
     fig, ax = plt.subplots(figsize=(1.3 * len(variants) + 2.5, 3.6))
     keep = [(v, d) for v, d in zip(variants, data, strict=True) if d.size]
     if keep:
@@ -88,6 +108,7 @@ def _boxplot(rows, variants, metric, path: Path) -> None:
         if positive and max(d.max() for _, d in keep) > 20 * min(d.min() for _, d in keep):
             ax.set_yscale("log")
     ax.set_title(f"{metric} per variant (whiskers 5-95 %)")
+    ax.set_ylabel(f"{metric} [{_unit(metric) or '1'}]")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     save_figure(fig, path, dpi=100)
@@ -116,6 +137,43 @@ def _table2(plan, rows, lines):
     lines.append("")
 
 
+def resolved_t_end(plan) -> float | None:
+    """The flight length the runs flew: the study's ``t_end`` (``--t-end`` included), else
+    the assembly's (None when neither gives one: the FMUs' DefaultExperiment decides)."""
+    if plan.study.t_end is not None:
+        return float(plan.study.t_end)
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+
+    for v in plan.variants:
+        t_end = tomllib.loads(v.assembly_toml).get("experiment", {}).get("t_end")
+        if t_end is not None:
+            return float(t_end)
+    return None
+
+
+def description(plan) -> str:
+    """The study's description, ``{t_end}`` and ``{draws}`` replaced by the resolved flight
+    length (s) and the number of draws flown (docs/sweep.md, The study file)."""
+    t_end = resolved_t_end(plan)
+    return (plan.study.description
+            .replace("{t_end}", f"{t_end:g}" if t_end is not None else "the assembly's")
+            .replace("{draws}", str(plan.study.n_draws)))
+
+
+def rough_note(n_draws: int) -> list[str]:
+    """The warning of a study of fewer than :data:`ROUGH_BELOW` draws (empty otherwise)."""
+    if n_draws >= ROUGH_BELOW:
+        return []
+    return [f"**Rough statistics: {n_draws} draw(s).** Below {ROUGH_BELOW} draws the 5 % "
+            "and 95 % percentiles are the extreme values or interpolations between the few "
+            "largest and smallest, and the bootstrap intervals resample so few values that "
+            "they are too narrow; read them as indications only, and fly more draws "
+            "(`--runs N`, or the study's own `draws`) for figures to rely on.", ""]
+
+
 def write_report(plan, rows, out: Path, info: dict) -> list[str]:
     """Write report.md and the box plots; returns the figure file names.
 
@@ -126,7 +184,8 @@ def write_report(plan, rows, out: Path, info: dict) -> list[str]:
         The final (sorted) rows.
     out : Path
     info : dict
-        ``wall_s``, ``interrupted``, ``cancelled``.
+        ``wall_s``, ``interrupted``, ``cancelled``; ``lost`` (runs that did not finish),
+        ``lost_reasons`` (reason: count), ``resume`` (the command that flies them).
     """
     study = plan.study
     variants = [v.name for v in study.variants]
@@ -135,43 +194,60 @@ def write_report(plan, rows, out: Path, info: dict) -> list[str]:
     failed = [r for r in rows if r["status"] != "ok"]
     lines = [f"# quadfmu sweep: {study.name}", ""]
     if study.description:
-        lines += [study.description, ""]
+        lines += [description(plan), ""]
+    t_end = resolved_t_end(plan)
     lines += [f"{len(rows)} runs ({len(draws)} of {study.n_draws} draws × {len(variants)} "
               f"variants{', plus the nominal flights' if study.nominal else ''}), "
-              f"seed {study.seed}, t_end {study.t_end if study.t_end else 'of the assembly'} s; "
+              f"seed {study.seed}, t_end "
+              f"{f'{t_end:g} s' if t_end is not None else 'of the FMUs'}; "
               f"{len(failed)} failed; wall time {info.get('wall_s', math.nan):.1f} s.", ""]
+    ok_draws = {r["draw"] for r in rows if r["draw"] >= 0 and r["status"] == "ok"}
+    lines += rough_note(len(ok_draws))
     if info.get("interrupted"):
         lines += [f"**Interrupted**: {info.get('cancelled', 0)} runs cancelled; the figures "
                   "below cover what finished.", ""]
+    if info.get("lost"):
+        why = "; ".join(f"{n} × {r}" for r, n in info.get("lost_reasons", {}).items())
+        lines += [f"**Incomplete**: {info['lost']} runs were lost ({why or 'not flown'}); "
+                  f"the figures below cover what finished. `{info.get('resume', '')}` flies "
+                  "the rest.", ""]
+    from orchestrator.study.report import ANGLE_UNITS_NOTE
+
     lines += ["## Percentiles per variant", "",
-              "| metric | variant | 5 % | 50 % | 95 % | runs | failed |",
-              "|---|---|---|---|---|---|---|"]
+              ANGLE_UNITS_NOTE.replace("result.csv and metrics.json", "runs.csv"), "",
+              "| metric | unit | variant | 5 % | 50 % | 95 % | runs | failed |",
+              "|---|---|---|---|---|---|---|---|"]
     for m in metrics:
         for v in variants:
             p5, p50, p95, n, nf = percentiles(rows, v, m)
-            lines.append(f"| {m} | {v} | {_fmt(p5)} | {_fmt(p50)} | {_fmt(p95)} | {n} | {nf} |")
+            p5, p50, p95 = (_shown(m, x)[0] for x in (p5, p50, p95))
+            lines.append(f"| {m} | {_unit(m)} | {v} | {_fmt(p5)} | {_fmt(p50)} | {_fmt(p95)} "
+                         f"| {n} | {nf} |")
     lines.append("")
     if len(variants) > 1:
         lines += ["## Paired comparison", "",
                   "Per pair a vs b and metric: median of a - b over the common draws, its "
                   "bootstrap 95 % interval, and the fraction of draws each wins (smaller "
                   "is better).", "",
-                  "| metric | a | b | draws | median a - b | 95 % interval | a wins | b wins |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "| metric | unit | a | b | draws | median a - b | 95 % interval | a wins | "
+                  "b wins |",
+                  "|---|---|---|---|---|---|---|---|---|"]
         for m in metrics:
             for i, a in enumerate(variants):
                 for b in variants[i + 1:]:
                     c = paired(rows, a, b, m, study.seed)
-                    lines.append(f"| {m} | {a} | {b} | {c['n']} | {_fmt(c['median'])} | "
-                                 f"[{_fmt(c['lo'])}, {_fmt(c['hi'])}] | {_fmt(c['a_wins'])} | "
+                    med, lo, hi = (_shown(m, c[k])[0] for k in ("median", "lo", "hi"))
+                    lines.append(f"| {m} | {_unit(m)} | {a} | {b} | {c['n']} | {_fmt(med)} | "
+                                 f"[{_fmt(lo)}, {_fmt(hi)}] | {_fmt(c['a_wins'])} | "
                                  f"{_fmt(c['b_wins'])} |")
         lines.append("")
     _table2(plan, rows, lines)
     rank = metrics[0]
     cols = list(plan.columns)
     lines += [f"## Worst draws per variant (by {rank}; failed runs first)", "",
-              "Replay one: `quadfmu sweep --replay DIR --run RUN_ID --out DIR2`.", "",
-              "| variant | run_id | status | " + rank + " | "
+              f"Replay one: `quadfmu sweep --replay {_quoted(Path(out).resolve())} --run "
+              "RUN_ID --out REPLAY_DIR` (a run id of the table).", "",
+              "| variant | run_id | status | " + f"{rank} [{_unit(rank)}]" + " | "
               + " | ".join(cols) + " | reason |",
               "|---|---|---|---|" + "---|" * len(cols) + "---|"]
     for v in variants:
@@ -180,7 +256,8 @@ def write_report(plan, rows, out: Path, info: dict) -> list[str]:
                                  -(r[rank] if math.isfinite(r[rank]) else math.inf), r["draw"]))
         for r in mine[:WORST]:
             vals = " | ".join(_fmt(r.get(c)) for c in cols)
-            lines.append(f"| {v} | `{r['run_id']}` | {r['status']} | {_fmt(r[rank])} | {vals} | "
+            lines.append(f"| {v} | `{r['run_id']}` | {r['status']} | "
+                         f"{_fmt(_shown(rank, r[rank])[0])} | {vals} | "
                          f"{r['reason'][:120]} |")
     lines.append("")
     files = []
