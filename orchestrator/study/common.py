@@ -69,19 +69,98 @@ class Flight:
     label: str = ""
 
 
-def swap_roles(assembly, position=None, attitude=None, warn=None):
-    """Swap the FMU of the ``position`` / ``attitude`` role (flags override the file)."""
+def role_ports(role: str) -> tuple[tuple[str, ...], tuple[str, ...], dict]:
+    """The ports every controller of ``role`` keeps (docs/ports.md, Roles and ports):
+    ``(inputs, outputs, {port: unit})``.
+
+    Read from the model descriptions of our own FMUs of the role (the ports they all have,
+    in declaration order), not from ``controller_fmu``: this process must not import the
+    packages bundled into the FMUs (docs/tools.md, Shared interpreter).
+    """
+    from orchestrator.cosim.fmu import fmu_info
+    from orchestrator.fmubuild.catalogue import FMUS
+
+    infos = [fmu_info(FMU_DIR / s.file_name) for s in FMUS if s.role == role]
+    if not infos:
+        raise ValueError(f"no FMU of role {role!r} in the catalogue")
+    first = infos[0].variables
+
+    def common(causality):
+        return tuple(n for n, v in first.items() if v.causality == causality and all(
+            n in i.variables and i.variables[n].causality == causality for i in infos[1:]))
+
+    inputs, outputs = common("input"), common("output")
+    return inputs, outputs, {n: first[n].unit or "" for n in (*inputs, *outputs)}
+
+
+def check_role_fmu(role: str, path: str | Path, flag: str | None = None) -> Path:
+    """The absolute path of an FMU file that can play ``role``; ValueError otherwise.
+
+    The FMU must have every port of the role (:func:`role_ports`): each input a Real input,
+    each output a Real output, and a declared unit, if any, the role's. The message names
+    the flag, the file and every port that is missing or wrong. Nothing is instantiated.
+    """
+    from orchestrator.cosim.fmu import FMUFormatError, fmu_info
+
+    flag = flag or f"--{role}"
+    p = Path(path).expanduser()
+    if not p.is_file():
+        what = "is a folder" if p.is_dir() else "does not exist"
+        raise ValueError(f"{flag} {path}: {p.resolve()} {what}; give a key "
+                         f"({', '.join(sorted(_TABLES[role]))}) or the path of an .fmu file")
+    try:
+        info = fmu_info(p)
+    except (FMUFormatError, OSError) as e:
+        raise ValueError(f"{flag} {path}: not a readable FMU: {e}") from None
+    inputs, outputs, units = role_ports(role)
+    problems = []
+    for causality, names in (("input", inputs), ("output", outputs)):
+        missing = [n for n in names if n not in info.variables]
+        if missing:
+            problems.append(f"{causality}s missing: {' '.join(missing)}")
+        for n in names:
+            var = info.variables.get(n)
+            if var is None:
+                continue
+            if var.causality != causality:
+                problems.append(f"{n} is {var.causality!r}, not an {causality}")
+            elif var.type != "Real":
+                problems.append(f"{n} is {var.type}, not Real")
+            elif var.unit and var.unit != units[n]:
+                problems.append(f"{n} is in {var.unit}, the role's unit is {units[n]}")
+    if problems:
+        raise ValueError(f"{flag} {path}: {info.model_name} ({p.resolve()}) cannot play the "
+                         f"{role} controller: {'; '.join(problems)} (the {role} role's ports: "
+                         f"docs/ports.md)")
+    return p.resolve()
+
+
+def swap_roles(assembly, position=None, attitude=None, warn=None, paths=False):
+    """Swap the FMU of the ``position`` / ``attitude`` role (flags override the file).
+
+    Each choice is a key of :data:`POSITION_FMUS` / :data:`ATTITUDE_FMUS`, or, with
+    ``paths``, the path of an FMU file that has the role's ports (:func:`check_role_fmu`).
+    """
     for role, choice, table in (("position", position, POSITION_FMUS),
                                 ("attitude", attitude, ATTITUDE_FMUS)):
         if choice is None:
             continue
-        if choice not in table:
-            raise ValueError(f"{role} controller {choice!r}: choose one of {sorted(table)}")
-        assembly, dropped = assembly.with_role_fmu(role, table[choice])
+        if choice in table:
+            fmu = table[choice]
+        elif paths and (str(choice).endswith(".fmu") or Path(choice).exists()):
+            fmu = str(check_role_fmu(role, choice))
+        else:
+            also = " or the path of an .fmu file" if paths else ""
+            raise ValueError(f"{role} controller {choice!r}: choose one of "
+                             f"{sorted(table)}{also}")
+        assembly, dropped = assembly.with_role_fmu(role, fmu)
         for comp, names in dropped.items():
             if names and warn:
                 warn(f"{role} {choice}: {comp} does not declare {', '.join(names)}; dropped")
     return assembly
+
+
+_TABLES = {"position": POSITION_FMUS, "attitude": ATTITUDE_FMUS}
 
 
 def build_assembly(f: Flight):

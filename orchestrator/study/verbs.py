@@ -60,7 +60,8 @@ def apply_swaps(assembly, position=None, attitude=None):
     """Swap the FMU of the ``position``/``attitude`` role (a flag overrides the file)."""
     from orchestrator.study.common import swap_roles
 
-    return swap_roles(assembly, position, attitude, warn=lambda m: print(m, file=sys.stderr))
+    return swap_roles(assembly, position, attitude, warn=lambda m: print(m, file=sys.stderr),
+                      paths=True)
 
 
 #: what ``--set`` reads as a number: plain decimal notation only (no ``1_6``, no hex)
@@ -102,10 +103,12 @@ def add_run_arguments(p, set_help: str) -> None:
     p.add_argument("--t-end", type=float, default=None, help="end time, s (default: assembly)")
     p.add_argument("--dt", type=float, default=None, help="communication step, s")
     p.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
-    p.add_argument("--position", choices=sorted(POSITION_FMUS), default=None,
-                   help="swap the position controller")
-    p.add_argument("--attitude", choices=sorted(ATTITUDE_FMUS), default=None,
-                   help="swap the attitude controller")
+    p.add_argument("--position", default=None, metavar="|".join(sorted(POSITION_FMUS)) + "|FMU",
+                   help="swap the position controller: one of ours by key, or an .fmu file "
+                        "with the role's ports (docs/ports.md)")
+    p.add_argument("--attitude", default=None, metavar="|".join(sorted(ATTITUDE_FMUS)) + "|FMU",
+                   help="swap the attitude controller: one of ours by key, or an .fmu file "
+                        "with the role's ports (docs/ports.md)")
     p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help=set_help)
     p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
 
