@@ -25,6 +25,7 @@ Usage::
 from __future__ import annotations
 
 import argparse
+import itertools
 import multiprocessing as mp
 import os
 import statistics
@@ -98,9 +99,10 @@ def main() -> int:
     cache = tmp / "fmu-cache"
     os.environ["QUADFMU_FMU_CACHE"] = str(cache)
     plan = plan_for(tmp, (args.runs + 1) // 2, args.t_end)
-    specs = plan.specs()[: args.runs]
-    one_step = plan_for(tmp, args.workers * 4, 0.001).specs()
-    flight = plan_for(tmp, args.workers, args.flight).specs()[: args.workers]
+    specs = list(itertools.islice(plan.specs(), args.runs))
+    one_step = list(plan_for(tmp, args.workers * 4, 0.001).specs())
+    flight = list(itertools.islice(plan_for(tmp, args.workers, args.flight).specs(),
+                                   args.workers))
     install(plan.files)
     warm = specs[: args.workers]
 

@@ -248,18 +248,28 @@ def test_executor_flags_are_checked_before_any_work(tmp_path, capsys, no_run, ar
 
 
 @pytest.mark.slow
-def test_an_unreachable_scheduler_is_named(tmp_path):
-    """Nothing listens on port 9 of this machine: after Dask's connect timeout (set to 3 s
-    here through Dask's own configuration; 30 s by default) the verb says it cannot
-    connect to the scheduler (it used to read as a failed write), exit 1."""
+def test_a_listener_that_is_not_a_scheduler_is_named(tmp_path):
+    """Something accepts connections at the address but never speaks Dask (the quick
+    check before any work, a TCP connection, passes): after Dask's connect timeout (set
+    to 3 s here through Dask's own configuration; 30 s by default) the verb says it
+    cannot connect to the scheduler (it used to read as a failed write), exit 1."""
     import os
+    import socket
 
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(8)
+    port = server.getsockname()[1]
     env = dict(os.environ, DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT="3s")
-    proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "compare", "--t-end", "1",
-                           "--scheduler", "tcp://127.0.0.1:9", "--out", str(tmp_path / "o")],
-                          cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
+    try:
+        proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "compare", "--t-end",
+                               "1", "--scheduler", f"tcp://127.0.0.1:{port}", "--out",
+                               str(tmp_path / "o")],
+                              cwd=REPO, capture_output=True, text=True, timeout=300, env=env)
+    finally:
+        server.close()
     assert proc.returncode == 1, proc.stderr[-2000:]
     assert "Traceback" not in proc.stderr
-    assert "quadfmu: compare: cannot connect to the Dask scheduler at tcp://127.0.0.1:9" \
+    assert f"quadfmu: compare: cannot connect to the Dask scheduler at tcp://127.0.0.1:{port}" \
         in proc.stderr
     assert "after 3 s" in proc.stderr

@@ -53,7 +53,7 @@ def test_resolved_study_reads_back_equal(tiny, tmp_path):
     assert load_study(again) == study
     plan = make_plan(study)
     assert plan.columns == ("plant.m", "plant.x0", "plant.seed")
-    specs = plan.specs()
+    specs = list(plan.specs())
     assert [s.run_id for s in specs[:2]] == ["d000000-asmc", "d000000-pid"]
     # common random numbers: both variants of a draw get the same values and seed
     assert specs[0].params == specs[1].params

@@ -14,11 +14,13 @@ from orchestrator.study.verbs import add_options, options_from_args
 
 def _cmd(args) -> int:
     from orchestrator.study.compare.run import compare
+    from orchestrator.study.executor import check_scheduler
     from orchestrator.study.verbs import RESULTS, new_out_dir, usage_error
 
     out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "compare")
     try:
         opts = options_from_args(CompareOptions, args, out=str(out))
+        check_scheduler(opts.scheduler)  # before anything is written
     except ValueError as e:
         return usage_error(str(e))
     s = compare(opts)

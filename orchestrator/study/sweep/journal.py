@@ -13,11 +13,12 @@ import math
 from collections.abc import Iterable, Sequence
 from pathlib import Path
 
-from orchestrator.cosim.files import atomic_write, atomic_write_with
+from orchestrator.cosim.files import atomic_write, atomic_write_with, open_append
 from orchestrator.study.sweep.model import METRICS
 from orchestrator.study.sweep.plan import Plan
 
-__all__ = ["Journal", "columns", "read_rows", "sort_rows", "write_final"]
+__all__ = ["Journal", "JournalError", "columns", "read_journal", "read_rows", "sort_rows",
+           "write_final"]
 
 #: Columns that hold text; every other column is a number.
 TEXT = ("run_id", "variant", "status", "reason", "worker", "host")
@@ -75,7 +76,7 @@ class Journal:
         for row in rows:
             writer.writerow([_cell(row.get(n)) for n in self.names])
         atomic_write(self.path, buf.getvalue())
-        self._handle = self.path.open("a", newline="", encoding="utf-8")
+        self._handle = open_append(self.path)  # never through a link (docs/cosim.md)
         self._writer = csv.writer(self._handle, lineterminator="\n")
 
     def write(self, row: dict) -> None:
@@ -119,6 +120,69 @@ def read_rows(path: Path, names: Sequence[str] | None = None) -> list[dict]:
                 rows.append({n: _parse(n, c) for n, c in zip(header, cells, strict=True)})
             except ValueError:
                 continue
+    return rows
+
+
+class JournalError(ValueError):
+    """A runs.csv that ``--resume`` or ``--replay`` cannot read as this study's journal."""
+
+
+def read_journal(path: Path, names: Sequence[str], known=None) -> list[dict]:
+    """The finished rows of a study's runs.csv, read strictly (for ``--resume``).
+
+    Only the last line may be torn (a run interrupted while its row was written: it has
+    no final newline, or too few cells): it is dropped, and that run flies again. Every
+    other problem ends the resume before anything is written, naming the file and the
+    line: a file that is not UTF-8, a header that is not the study's columns (every
+    finished row would otherwise be lost), a field longer than csv's limit, a row with
+    the wrong number of cells or a cell that is not a number where one belongs, a run
+    id the study does not have (``known(run_id)`` False).
+
+    Raises
+    ------
+    JournalError
+    """
+    path = Path(path)
+    if not path.exists():
+        return []
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise JournalError(f"{path}: not UTF-8 (byte {e.start} is {e.object[e.start]:#04x}); "
+                           "not a journal quadfmu wrote") from None
+    except OSError as e:
+        raise JournalError(f"{path}: cannot read it ({e.strerror or e})") from None
+    torn = bool(text) and not text.endswith("\n")  # the last row was cut short
+    n_lines = text.count("\n") + torn
+    reader = csv.reader(io.StringIO(text, newline=""))
+    rows = []
+    try:
+        header = next(reader, None)
+        if header is None:
+            return []
+        if list(header) != list(names):
+            diff = next((f"column {i + 1} is {a!r}, the study's is {b!r}"
+                         for i, (a, b) in enumerate(zip(header, names, strict=False)) if a != b),
+                        f"{len(header)} columns, the study has {len(names)}")
+            raise JournalError(f"{path}: its header is not this study's columns ({diff}); "
+                               "its rows cannot be kept")
+        for cells in reader:
+            if torn and reader.line_num >= n_lines:
+                break  # the torn last row: that run flies again
+            if len(cells) != len(header) or cells[-1] == "" or cells[-2] == "":
+                raise JournalError(f"{path}: line {reader.line_num} has {len(cells)} cells "
+                                   f"(the header {len(header)}, the last two filled)")
+            try:
+                row = {n: _parse(n, c) for n, c in zip(header, cells, strict=True)}
+            except ValueError:
+                raise JournalError(f"{path}: line {reader.line_num}: a cell is not a "
+                                   "number where the header needs one") from None
+            if known is not None and not known(row["run_id"]):
+                raise JournalError(f"{path}: line {reader.line_num}: run id "
+                                   f"{row['run_id']!r} is not a run of this study")
+            rows.append(row)
+    except csv.Error as e:
+        raise JournalError(f"{path}: line {reader.line_num}: {e}") from None
     return rows
 
 

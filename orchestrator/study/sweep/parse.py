@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 from collections.abc import Mapping
 from dataclasses import replace
 from pathlib import Path
@@ -31,6 +32,9 @@ try:
     import tomllib
 except ModuleNotFoundError:  # Python 3.10
     import tomli as tomllib
+
+#: The largest x whose exp(x) is a finite float (709.78).
+_LOG_MAX = math.log(sys.float_info.max)
 
 __all__ = ["dumps_study", "load_study", "parse_study", "with_overrides"]
 
@@ -145,6 +149,10 @@ def _parse_uncertain(i, table, file) -> Uncertain:
         spread = "std" if dist == "normal" else "sigma"
         if a[spread] < 0:
             raise StudyError(file, f"{where}.{spread}", a[spread], "must be >= 0")
+    if dist == "lognormal" and a["mean"] > _LOG_MAX:
+        raise StudyError(file, f"{where}.mean", a["mean"],
+                         f"exp(mean), the median of {param}'s lognormal samples, overflows a "
+                         f"float: mean must be <= {_LOG_MAX:.2f}")
     return Uncertain(param, dist, mode, tuple(args))
 
 

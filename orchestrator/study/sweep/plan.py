@@ -8,6 +8,8 @@ grid is refused with a :class:`~orchestrator.study.sweep.model.StudyError`.
 from __future__ import annotations
 
 import hashlib
+import json
+from collections.abc import Callable, Iterator, Set
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,7 +17,7 @@ from orchestrator.cosim import assembly as asm
 from orchestrator.cosim.load import load_assembly
 from orchestrator.study.common import swap_roles
 from orchestrator.study.sweep.model import Study, StudyError
-from orchestrator.study.sweep.sampling import Element, applied, draw_sample
+from orchestrator.study.sweep.sampling import Element, NotFinite, applied, draw_sample
 
 __all__ = ["NOMINAL_DRAW", "Plan", "RunSpec", "VariantPlan", "make_plan", "run_id"]
 
@@ -43,6 +45,9 @@ class RunSpec:
         (component, FMU file name, sha256 of its bytes): the worker's cached copy.
     params : tuple of (str, object)
         This draw's overrides (applied values and noise seeds).
+    invalid : str
+        Why the run cannot fly (a sampled value that is not a finite float): the run is
+        a failed row with this reason, and nothing is flown. Empty for a valid run.
     """
 
     run_id: str
@@ -51,6 +56,7 @@ class RunSpec:
     assembly_toml: str
     fmus: tuple[tuple[str, str, str], ...]
     params: tuple[tuple[str, object], ...]
+    invalid: str = ""
 
 
 @dataclass(frozen=True)
@@ -95,32 +101,109 @@ class Plan:
         """The sampled columns of a row: elements, then noise seeds."""
         return tuple(e.column for e in self.elements) + self.study.noise_seeds
 
-    def draws(self) -> list[int]:
-        """Draw numbers in order (the nominal draw first when asked for)."""
-        first = [NOMINAL_DRAW] if self.study.nominal else []
-        return first + list(range(self.study.n_draws))
+    def draws(self) -> Iterator[int]:
+        """Draw numbers in order (the nominal draw first when asked for), lazily."""
+        if self.study.nominal:
+            yield NOMINAL_DRAW
+        yield from range(self.study.n_draws)
 
-    def specs(self) -> list[RunSpec]:
-        """Every run, sorted by draw then variant order."""
-        return [self.spec(d, v) for d in self.draws() for v in self.variants]
+    @property
+    def n_runs(self) -> int:
+        """How many runs the study has (without laying them out)."""
+        return (self.study.n_draws + bool(self.study.nominal)) * len(self.variants)
+
+    def run_ids(self) -> Iterator[str]:
+        """Every run id, in the order of :meth:`specs`, lazily."""
+        for d in self.draws():
+            for v in self.variants:
+                yield run_id(d, v.name)
+
+    def specs(self, skip: Set[str] = frozenset()) -> Iterator[RunSpec]:
+        """Every run (except the run ids in ``skip``), sorted by draw then variant order.
+
+        A generator: a study of millions of runs is laid out as its runs are submitted,
+        one draw's samples at a time (memory bounded by a test, tests/study).
+        """
+        for d in self.draws():
+            for v in self.variants:
+                if run_id(d, v.name) not in skip:
+                    yield self.spec(d, v)
 
     def spec(self, draw: int, variant: VariantPlan) -> RunSpec:
         """The run of one draw and one variant."""
+        invalid = ""
         if draw == NOMINAL_DRAW:
             params = variant.nominal
         else:
-            params = applied(draw_sample(self.study, self.elements, draw), self.elements,
-                             dict(variant.nominal))
+            sample = draw_sample(self.study, self.elements, draw)
+            try:
+                params = applied(sample, self.elements, dict(variant.nominal))
+            except NotFinite as exc:
+                params = applied(sample, self.elements, dict(variant.nominal), check=False)
+                invalid = str(exc)
         return RunSpec(run_id(draw, variant.name), draw, variant.name, variant.assembly_toml,
-                       variant.fmus, params)
+                       variant.fmus, params, invalid)
+
+    def locate(self, rid: str) -> tuple[int, VariantPlan] | None:
+        """(draw, variant) of a run id (None when the study has no such run), read from
+        the id itself: no run is laid out."""
+        head, sep, name = str(rid).partition("-")
+        if not sep:
+            return None
+        if head == "nominal":
+            draw = NOMINAL_DRAW
+            if not self.study.nominal:
+                return None
+        elif len(head) >= 7 and head[0] == "d" and head[1:].isascii() and head[1:].isdigit():
+            draw = int(head[1:])
+            if draw >= self.study.n_draws or run_id(draw, name) != rid:
+                return None
+        else:
+            return None
+        for v in self.variants:
+            if v.name == name:
+                return draw, v
+        return None
 
     def find(self, rid: str) -> RunSpec | None:
         """The spec of a run id (None when the study has no such run)."""
-        for v in self.variants:
-            for d in self.draws():
-                if run_id(d, v.name) == rid:
-                    return self.spec(d, v)
-        return None
+        where = self.locate(rid)
+        return None if where is None else self.spec(*where)
+
+    def digest(self) -> str:
+        """sha256 over the resolved study, each variant's assembly and its FMUs' digests.
+
+        Where the runs execute (``--workers``, ``--scheduler``) is not part of a study.
+        ``--resume`` refuses a folder whose recorded digest differs.
+        """
+        from orchestrator.study.sweep.parse import dumps_study
+
+        doc = {"study": dumps_study(self.study),
+               "variants": [[v.name, v.assembly_toml, [list(f) for f in v.fmus]]
+                            for v in self.variants]}
+        return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()
+
+    def check_first_draw(self) -> None:
+        """Apply draw 0 to every variant, so that a study whose samples are not finite
+        floats (``exp`` overflowing, a factor out of range) is refused before anything is
+        written. A later draw that overflows is a failed run (:attr:`RunSpec.invalid`).
+
+        Raises
+        ------
+        StudyError
+            Naming the uncertain parameter and the rule.
+        """
+        d = 0
+        if self.study.n_draws and self.elements:
+            sample = draw_sample(self.study, self.elements, d)
+            for v in self.variants:
+                try:
+                    applied(sample, self.elements, dict(v.nominal))
+                except NotFinite as exc:
+                    raise StudyError(self.study.source, f"uncertain[{exc.index}].param",
+                                     exc.column, f"draw {d} gives it the value {exc.value!r}: "
+                                     "the sample must be a finite float (choose the "
+                                     "distribution's keys so that it is)") from None
 
 
 def _start(info, name):
@@ -160,7 +243,20 @@ def _elements(study: Study, checked: asm.CheckedAssembly) -> tuple[Element, ...]
     return tuple(out)
 
 
-def _variant(study: Study, base: asm.Assembly, index: int, files: dict):
+def _digest_of(path: Path, files: dict, seen: dict) -> str:
+    """sha256 of an FMU file, read once per (path, size, mtime) while planning."""
+    st = path.stat()
+    key = (str(path), st.st_size, st.st_mtime_ns)
+    digest = seen.get(key)
+    if digest is None:
+        raw = path.read_bytes()
+        digest = hashlib.sha256(raw).hexdigest()
+        files[digest] = (path.name, raw)
+        seen[key] = digest
+    return digest
+
+
+def _variant(study: Study, base: asm.Assembly, index: int, files: dict, seen: dict):
     v = study.variants[index]
     where = f"variants[{index}]"
     try:
@@ -168,31 +264,41 @@ def _variant(study: Study, base: asm.Assembly, index: int, files: dict):
     except (ValueError, asm.AssemblyError) as exc:
         raise StudyError(study.source, f"{where}.position/attitude",
                          (v.position, v.attitude), str(exc)) from None
+    staged = []
     for key, pairs in (("set", study.fixed), (f"{where}.set", v.params)):
         try:
             a = a.with_parameters(dict(pairs))
-            asm.check_assembly(a)
         except asm.AssemblyError as exc:
             raise StudyError(study.source, key, dict(pairs), str(exc)) from None
+        staged.append((key, pairs, a))
     if study.t_end is not None:
         try:
             a = a.with_experiment(t_end=study.t_end)
             asm.time_grid(a.experiment)
         except asm.AssemblyError as exc:
             raise StudyError(study.source, "t_end", study.t_end, str(exc)) from None
-    checked = asm.check_assembly(a)
+    try:
+        checked = asm.check_assembly(a)  # once per variant (a study may have thousands)
+    except asm.AssemblyError as exc:  # which key is at fault: check stage by stage
+        for key, pairs, stage in staged:
+            try:
+                asm.check_assembly(stage)
+            except asm.AssemblyError as inner:
+                raise StudyError(study.source, key, dict(pairs), str(inner)) from None
+        raise StudyError(study.source, "t_end", study.t_end, str(exc)) from None
     fmus = []
     for comp in a.components:
         path = Path(checked.infos[comp.name].path)
-        raw = path.read_bytes()
-        digest = hashlib.sha256(raw).hexdigest()
-        files[digest] = (path.name, raw)
-        fmus.append((comp.name, path.name, digest))
+        fmus.append((comp.name, path.name, _digest_of(path, files, seen)))
     return a, checked, tuple(fmus)
 
 
-def make_plan(study: Study) -> Plan:
-    """Check a study against its assembly and FMUs and lay out its runs.
+def make_plan(study: Study, progress: Callable[[int, int], None] | None = None) -> Plan:
+    """Check a study against its assembly and FMUs and resolve its variants.
+
+    The runs are not laid out here (:meth:`Plan.specs` yields them). ``progress(done,
+    total)`` is called after each variant (a study of thousands of variants takes a
+    while to check).
 
     Raises
     ------
@@ -205,10 +311,11 @@ def make_plan(study: Study) -> Plan:
     except asm.AssemblyError as exc:
         raise StudyError(study.source, "assembly", study.assembly, str(exc)) from None
     files: dict = {}
+    seen: dict = {}
     elements = None
     variants = []
     for i, v in enumerate(study.variants):
-        a, checked, fmus = _variant(study, base, i, files)
+        a, checked, fmus = _variant(study, base, i, files, seen)
         els = _elements(study, checked)
         if elements is None:
             elements = els
@@ -228,4 +335,6 @@ def make_plan(study: Study) -> Plan:
             nominal.append((col, given[pname] if pname in given else _start(info, pname)))
         text = asm.dumps_assembly(a, base_dir=Path(study.assembly).parent)
         variants.append(VariantPlan(v.name, text, fmus, tuple(nominal)))
+        if progress is not None:
+            progress(i + 1, len(study.variants))
     return Plan(study, elements or (), tuple(variants), files)

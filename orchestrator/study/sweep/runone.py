@@ -21,7 +21,7 @@ import time
 from orchestrator.cosim import assembly as asm
 from orchestrator.cosim import master
 from orchestrator.study import metrics as mt
-from orchestrator.study.sweep.fmucache import cached_path
+from orchestrator.study.sweep.fmucache import verified_path
 from orchestrator.study.sweep.model import METRICS
 from orchestrator.study.sweep.plan import RunSpec
 
@@ -39,18 +39,21 @@ last_setup_s: list[float] = []
 
 
 def build_assembly(spec: RunSpec) -> asm.Assembly:
-    """The run's assembly, its FMUs taken from this machine's digest-keyed cache."""
+    """The run's assembly, its FMUs taken from this machine's digest-keyed cache.
+
+    Raises
+    ------
+    orchestrator.study.sweep.fmucache.FMUCacheError
+        When a cached FMU is missing or its content does not have its digest.
+    """
     key = (spec.assembly_toml, spec.fmus)
     a = _assemblies.get(key)
     if a is None:
         a = asm.parse_assembly(tomllib.loads(spec.assembly_toml))
-        paths = {comp: str(cached_path(digest, name)) for comp, name, digest in spec.fmus}
+        # content checked once per process and study (FMUCacheError: not flown)
+        paths = {comp: verified_path(digest, name) for comp, name, digest in spec.fmus}
         comps = tuple(dataclasses.replace(c, fmu=paths[c.name]) for c in a.components)
         a = dataclasses.replace(a, components=comps)
-        for path in paths.values():
-            if not os.path.isfile(path):
-                raise FileNotFoundError(f"{path}: not in this worker's FMU cache (is the "
-                                        "quadfmu FMU plugin registered?)")
         _assemblies.clear()  # one study at a time: keep the cache small
         _assemblies[key] = a
     return a
@@ -70,13 +73,15 @@ def metrics_of(rec) -> dict:
 def run_one(spec: RunSpec) -> dict:
     """Fly one run and return its row (see the module docstring)."""
     t0 = time.perf_counter()
-    status, reason = "ok", ""
-    with _lock:
-        try:
-            rec = fly(spec)
-        except master.SimulationError as exc:
-            status, reason = "failed", " | ".join(str(exc).split("\n"))[:1000] or repr(exc)
-            rec = None
+    status, reason, rec = "ok", "", None
+    if spec.invalid:  # a sample that is not a finite float: nothing to fly
+        status, reason = "failed", spec.invalid
+    else:
+        with _lock:
+            try:
+                rec = fly(spec)
+            except master.SimulationError as exc:
+                status, reason = "failed", " | ".join(str(exc).split("\n"))[:1000] or repr(exc)
     if rec is not None:
         values = metrics_of(rec)
         bad = [k for k in ("rms_ex", "rms_ey", "rms_ez") if not math.isfinite(values[k])]

@@ -18,7 +18,7 @@ import numpy as np
 
 from orchestrator.study.sweep.model import Study, Uncertain
 
-__all__ = ["Element", "Sample", "apply_mode", "draw_sample", "grid_index"]
+__all__ = ["Element", "NotFinite", "Sample", "apply_mode", "draw_sample", "grid_index"]
 
 #: Noise seeds are drawn in [0, 2**31 - 1): they fit an FMI Integer.
 SEED_HIGH = 2**31 - 1
@@ -113,12 +113,29 @@ def apply_mode(mode: str, sample: float, nominal: float) -> float | int:
     return float(nominal) + float(sample)
 
 
+class NotFinite(ValueError):
+    """A draw gives an uncertain parameter a value that is not a finite float."""
+
+    def __init__(self, draw: int, column: str, value, index: int):
+        self.draw, self.column, self.value, self.index = draw, column, value, index
+        super().__init__(f"draw {draw}: {column} = {value!r} is not finite")
+
+
 def applied(sample: Sample, elements: Sequence[Element],
-            nominal: Mapping[str, float]) -> tuple[tuple[str, object], ...]:
-    """Parameter overrides of one draw for one variant: applied values, then the seeds."""
-    modes = {el.column: el.spec.mode for el in elements}
-    out = [(col, apply_mode(modes[col], x, nominal[col])) for col, x in sample.values]
-    for col, value in out:
-        if isinstance(value, float) and not math.isfinite(value):
-            raise ValueError(f"draw {sample.draw}: {col} = {value!r} is not finite")
+            nominal: Mapping[str, float], check: bool = True) -> tuple[tuple[str, object], ...]:
+    """Parameter overrides of one draw for one variant: applied values, then the seeds.
+
+    Raises
+    ------
+    NotFinite
+        With ``check``, when an applied value is not a finite float.
+    """
+    by = {el.column: el for el in elements}
+    out = []
+    for col, x in sample.values:
+        with np.errstate(over="ignore"):
+            value = apply_mode(by[col].spec.mode, x, nominal[col])
+        if check and isinstance(value, float) and not math.isfinite(value):
+            raise NotFinite(sample.draw, col, value, by[col].index)
+        out.append((col, value))
     return tuple(out) + sample.seeds
