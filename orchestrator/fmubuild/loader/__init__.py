@@ -44,8 +44,8 @@ class LoaderError(RuntimeError):
 def source_digest() -> str:
     """SHA-256 over the loader's source files (names and contents) and its flags."""
     h = hashlib.sha256()
-    for path in (SOURCE, *HEADERS):
-        h.update(path.relative_to(HERE).as_posix().encode() + b"\0")
+    for rel, path in ((SOURCE.name, SOURCE), *((f"fmi2/{p.name}", p) for p in HEADERS)):
+        h.update(rel.encode() + b"\0")
         h.update(path.read_bytes().replace(b"\r\n", b"\n") + b"\0")
     h.update(" ".join(FLAGS).encode())
     return h.hexdigest()
