@@ -80,7 +80,9 @@ from fmpy.fmi2 import FMU2Slave
 ok = []
 for path, name in ((sys.argv[1], "a"), (sys.argv[2], "b")):
     md = read_model_description(path)
-    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+    folder = extract(path)
+    print("FOLDER", name, folder)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=folder,
                   modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
     try:
         f.instantiate(loggingOn=True)
@@ -113,6 +115,10 @@ def test_fmu_refuses_to_start_beside_another_build(built_fmus, tmp_path):
     assert proc.returncode == 0, out
     assert "OK ['a']" in out, out
     assert "refusing to start" in out, out
+    # the message names both folders: the one loaded from, and the refused FMU's
+    folders = dict(line.split()[1:] for line in out.splitlines() if line.startswith("FOLDER"))
+    refusal = next(line for line in out.splitlines() if "refusing to start" in line)
+    assert f"{folders['a']}/resources" in refusal and f"{folders['b']}/resources" in refusal, out
 
 
 INFO_SECTION = re.compile(r"(Inputs|Outputs|Parameters|Other start values \(initial exact/approx\))"
