@@ -81,15 +81,27 @@ _FMPY_RUN = textwrap.dedent("""
 
 
 @pytest.mark.skipif(not PLANT.exists() or os.name != "posix", reason="fmus/ not built")
-def test_plain_fmpy_crashes_under_such_a_tmpdir_and_the_workaround_runs(hostile_tmp):
-    """The limitation we cannot fix from here (fmpy and pythonfmu), and its workaround."""
-    env = dict(os.environ, TMPDIR=str(hostile_tmp))
-    plain = subprocess.run([sys.executable, "-c", _FMPY_RUN, str(PLANT), "plain"],
-                           capture_output=True, text=True, env=env, timeout=120)
-    assert plain.returncode != 0, "pythonfmu/fmpy now read such paths: update docs/tools.md"
-    fixed = subprocess.run([sys.executable, "-c", _FMPY_RUN, str(PLANT), "workaround"],
-                           capture_output=True, text=True, env=env, timeout=120)
-    assert fixed.returncode == 0, fixed.stderr[-2000:]
+def test_plain_fmpy_under_such_a_tmpdir(tmp_path):
+    """Plain fmpy (no workaround): pythonfmu's own binary crashed the host (SIGSEGV) under
+    any escaped path. Our loader decodes the URI before pythonfmu sees it (docs/hosts.md),
+    so a non-ASCII character and a space now run; a folder holding a literal ``%20``, which
+    pythonfmu would read as a space, is refused with a message, not a crash; the
+    workaround runs there too."""
+    for name, works in (("x_ü y", True), ("x%20y", False)):
+        folder = tmp_path / name
+        folder.mkdir()
+        env = dict(os.environ, TMPDIR=str(folder))
+        plain = subprocess.run([sys.executable, "-c", _FMPY_RUN, str(PLANT), "plain"],
+                               capture_output=True, text=True, env=env, timeout=120)
+        text = plain.stdout + plain.stderr
+        if works:
+            assert plain.returncode == 0 and plain.stdout.split()[-1] == "11", text[-2000:]
+        else:
+            assert plain.returncode == 1, f"exit {plain.returncode} (negative: a signal)"
+            assert "Failed to instantiate model" in text, text[-2000:]
+        fixed = subprocess.run([sys.executable, "-c", _FMPY_RUN, str(PLANT), "workaround"],
+                               capture_output=True, text=True, env=env, timeout=120)
+        assert fixed.returncode == 0, fixed.stderr[-2000:]
 
 
 @pytest.mark.skipif(not PLANT.exists(), reason="fmus/ not built")
