@@ -57,7 +57,7 @@ LINUX = "binaries/linux64/"
 
 #: the lines put at the head of every FMU's script (after its docstring and __future__)
 BOOT_PREFIX = """\
-def _quadfmu_adopt():  # docs/hosts.md, Several FMUs in one process
+def _quadfmu_adopt():  # docs/hosts.md, Threads and several FMUs in one process
     import importlib.util
     import os
     import sys

@@ -1,7 +1,7 @@
 """The first thing an FMU's script runs: make its own folder the home of the bundled packages.
 
-pythonfmu FMUs in one process share one ``sys.modules`` (docs/hosts.md, Several FMUs in one
-process). After a host such as ``fmpy.simulate_fmu`` has run an FMU and removed its folder,
+pythonfmu FMUs in one process share one ``sys.modules`` (docs/hosts.md, Threads and several FMUs
+in one process). After a host such as ``fmpy.simulate_fmu`` has run an FMU and removed its folder,
 the bundled packages stay imported from that removed folder, and the next FMU could not
 import a module of theirs that was not loaded yet. So every FMU's script first calls
 :func:`adopt`, loaded from its own folder by file path (this module is

@@ -125,7 +125,11 @@ def test_ecos_runs_the_paper_ssp_multithreaded(ecos, built_fmus, tmp_path):
     header, data = run_ecos(ecos, archive, 2.0, tmp_path / "run")
     ours = master.run(paper)
     assert data.shape[0] == len(ours) == 2001
+    worst = 0.0
     for s in STATES:
         theirs = data[:, header.index(f"plant::{s}[REAL]")]
         np.testing.assert_allclose(theirs, ours[f"plant.{s}"], atol=ATOL, rtol=RTOL,
                                    err_msg=f"plant.{s}")
+        worst = max(worst, float(np.max(np.abs(theirs - ours[f"plant.{s}"]))))
+    # README and docs/hosts.md: "at most 5.0e-7", the rounding of Ecos's 6 decimals
+    assert worst <= 5.0e-7 + 1e-12, worst
