@@ -333,11 +333,13 @@ def make_parser() -> argparse.ArgumentParser:
     b.set_defaults(func=cmd_build)
 
     i = sub.add_parser("info", help="ports, units, parameters and defaults of an FMU")
-    i.add_argument("fmu", help="path to an .fmu, or a name in fmus/")
+    i.add_argument("fmu", help="path to an .fmu, or a packaged FMU's name (quadfmu fmus)")
     i.set_defaults(func=cmd_info)
 
     s = sub.add_parser("simulate", help="run an assembly; write result.csv, metrics.json, report")
-    s.add_argument("--assembly", default=str(DEFAULT_ASSEMBLY), help="assembly TOML (or .ssp)")
+    s.add_argument("--assembly", default=str(DEFAULT_ASSEMBLY),
+                   help="assembly: a TOML or .ssp file, or a packaged one's name (paper, "
+                        "open_loop; `quadfmu fmus` lists them); default: paper")
     add_run_arguments(s, set_help="override a parameter (repeatable)")
     s.add_argument("--out", default=None, help="output folder (default: new folder in results/)")
     s.set_defaults(func=cmd_simulate)

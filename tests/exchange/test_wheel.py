@@ -171,11 +171,12 @@ VERBS = {
              "--out", "tune"),
     "tune-baselines": ("tune-baselines", "--baselines", "pid", "--t-end", "0.3", "--grid",
                        "1", "--fev-per-knob", "1", "--workers", "1", "--out", "tb"),
-    "sweep": ("sweep", "robust_table2", "--runs", "1", "--t-end", "0.2", "--workers", "1",
-              "--out", "sweep"),
+    "sweep": ("sweep", "robust_table2", "--runs", "1", "--t-end", "0.2", "--workers", "2",
+              "--out", "sweep"),  # a LocalCluster, and no bokeh in a plain install
     "regress": ("regress", "--only", "Trajectory", "PositionPID", "--workers", "2"),
     "export-ssp": ("export-ssp", "--assembly", "paper", "--out", "paper.ssp"),
     "fmus": ("fmus", "--copy", "fmus-copy"),
+    "info": ("info", "QuadrotorPlant"),
     "reproduce": ("reproduce", "--t-end", "0.2", "--seeds", "1", "--refly", "1",
                   "--study-runs", "1", "--out", "repro"),
 }
@@ -220,7 +221,10 @@ def test_every_verb_runs_from_an_empty_folder(installed):
     assert set(flown) == {"trajectory", "position", "attitude", "plant"}
     assert all(venv_dir in Path(p).parents for p in flown.values()), flown
     assert "Trajectory" in done["regress"].stdout and "DIFFERS" not in done["regress"].stdout
+    assert "QuadrotorPlant" in done["info"].stdout and "noise_std" in done["info"].stdout
     assert (work / "paper.ssp").is_file() and (work / "sweep" / "runs.csv").is_file()
+    assert "no dashboard (it needs bokeh" in done["sweep"].stderr, done["sweep"].stderr
+    assert "dashboard:" not in done["sweep"].stderr
     assert sorted(p.name for p in (work / "fmus-copy").glob("*.fmu")) == \
         sorted(s.file_name for s in FMUS)
     summary = json.loads((work / "repro" / "summary.json").read_text())

@@ -30,6 +30,8 @@ def test_report_cautions_follows_t_end_and_names_the_real_folder(tiny, tmp_path)
     assert "flights of 0.5 s over 3 draws" in report  # the file says t_end = 1.0
     assert "t_end 0.5 s" in report
     assert f"**Rough statistics: 3 draw(s).** Below {ROUGH_BELOW} draws" in report
+    assert "- pid: trajectory `Trajectory.fmu` (" in report  # the files flown
+    assert "position `PositionPID.fmu` (" in report
     hint = f"`quadfmu sweep --replay {out.resolve()} --run RUN_ID --out REPLAY_DIR`"
     assert hint in report
     replay = tmp_path / "replay"  # the hint, as printed, replays a run

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from orchestrator.cosim.files import atomic_write
 from orchestrator.study.report import PAPER_TABLE2, save_figure
 from orchestrator.study.sweep.plan import NOMINAL_DRAW
 
@@ -163,6 +164,15 @@ def description(plan) -> str:
             .replace("{draws}", str(plan.study.n_draws)))
 
 
+def _fmus_flown(plan) -> list[str]:
+    """Each variant's FMU files, by name and content digest (docs/cosim.md, FMU look-up)."""
+    lines = ["FMUs flown (file, sha256 of its bytes):", ""]
+    for v in plan.variants:
+        files = ", ".join(f"{comp} `{name}` ({sha[:12]})" for comp, name, sha in v.fmus)
+        lines.append(f"- {v.name}: {files}")
+    return lines + [""]
+
+
 def rough_note(n_draws: int) -> list[str]:
     """The warning of a study of fewer than :data:`ROUGH_BELOW` draws (empty otherwise)."""
     if n_draws >= ROUGH_BELOW:
@@ -203,6 +213,7 @@ def write_report(plan, rows, out: Path, info: dict) -> list[str]:
               f"{len(failed)} failed; wall time {info.get('wall_s', math.nan):.1f} s.", ""]
     ok_draws = {r["draw"] for r in rows if r["draw"] >= 0 and r["status"] == "ok"}
     lines += rough_note(len(ok_draws))
+    lines += _fmus_flown(plan)
     if info.get("interrupted"):
         lines += [f"**Interrupted**: {info.get('cancelled', 0)} runs cancelled; the figures "
                   "below cover what finished.", ""]
@@ -271,5 +282,5 @@ def write_report(plan, rows, out: Path, info: dict) -> list[str]:
         lines += ["## Failed runs", "", "| run_id | reason |", "|---|---|"]
         lines += [f"| `{r['run_id']}` | {r['reason'][:300]} |" for r in failed]
         lines.append("")
-    (Path(out) / "report.md").write_text("\n".join(lines))
+    atomic_write(Path(out) / "report.md", "\n".join(lines))
     return files
