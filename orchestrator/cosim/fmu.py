@@ -65,6 +65,14 @@ from fmpy.fmi2 import (
 )
 from fmpy.model_description import read_model_description
 
+from orchestrator.cosim.archive import (
+    ArchiveError,
+    check_archive,
+    check_xml,
+    read_member,
+    unpack,
+)
+
 __all__ = [
     "STATUS_NAMES",
     "DefaultExperiment",
@@ -77,6 +85,7 @@ __all__ = [
     "StatusWarning",
     "TypedPorts",
     "Variable",
+    "check_runnable",
     "coerce_value",
     "extract_fmu",
     "extraction_root",
@@ -238,6 +247,9 @@ class FMUInfo:
     interval_outputs : frozenset[str]
         Outputs listed in the quadfmu ``Timing`` annotation: after doStep(t_k) they
         describe [t_k, t_{k+1}); every other output is a value at t_{k+1}.
+    binaries : Mapping[str, tuple[str, ...]]
+        Platform (``linux64``, ``win64`` ...) to the file names under
+        ``binaries/<platform>/`` (:func:`check_runnable`).
     """
 
     path: Path
@@ -252,6 +264,9 @@ class FMUInfo:
     )
     default_experiment: DefaultExperiment | None = None
     generation_tool: str | None = None
+    binaries: Mapping[str, tuple[str, ...]] = field(
+        default_factory=lambda: MappingProxyType({})
+    )
 
     @property
     def is_pythonfmu(self) -> bool:
@@ -360,10 +375,25 @@ def fmu_info(path: str | os.PathLike) -> FMUInfo:
     return info
 
 
+#: The FMU's XML document.
+MODEL_DESCRIPTION = "modelDescription.xml"
+
+
 def _read_info(path: Path) -> FMUInfo:
-    try:
+    try:  # the archive's limits and names, then its modelDescription held to its limit
         with zipfile.ZipFile(path) as archive:
-            xml = archive.read("modelDescription.xml")
+            lim = check_archive(archive, path, MODEL_DESCRIPTION, "FMU")
+            xml = read_member(archive, path, MODEL_DESCRIPTION, lim)
+            platforms = _platforms(archive)
+        check_xml(xml, f"{path}: cannot read {MODEL_DESCRIPTION}", "FMI 2.0")
+    except ArchiveError as exc:
+        raise FMUFormatError(str(exc)) from None
+    except KeyError:
+        raise FMUFormatError(f"{path}: not a readable FMU (no {MODEL_DESCRIPTION} at the "
+                             "top of the archive)") from None
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise FMUFormatError(f"{path}: not a readable FMU ({exc})") from exc
+    try:
         md = read_model_description(str(path), validate=False)
     except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
         raise FMUFormatError(f"{path}: not a readable FMU ({exc})") from exc
@@ -414,7 +444,39 @@ def _read_info(path: Path) -> FMUInfo:
         dependencies=MappingProxyType(read_dependencies(xml)),
         default_experiment=_default_experiment(md.defaultExperiment),
         generation_tool=md.generationTool,
+        binaries=MappingProxyType(platforms),
     )
+
+
+def _platforms(archive: zipfile.ZipFile) -> dict[str, tuple[str, ...]]:
+    """The shared libraries under ``binaries/<platform>/``, by platform."""
+    out: dict[str, list[str]] = {}
+    for name in archive.namelist():
+        parts = name.split("/")
+        if len(parts) == 3 and parts[0] == "binaries" and parts[2]:
+            out.setdefault(parts[1], []).append(parts[2])
+    return {k: tuple(v) for k, v in out.items()}
+
+
+def check_runnable(info: FMUInfo) -> None:
+    """Refuse, before any run, an FMU that this machine cannot load: no shared library
+    ``binaries/<platform>/<modelIdentifier>.<ext>`` for this platform (FMI 2.0).
+
+    Raises
+    ------
+    FMUFormatError
+        Naming the FMU file, this platform, the library looked for and the platforms the
+        FMU has binaries for.
+    """
+    from fmpy import platform, sharedLibraryExtension
+
+    library = f"{info.model_identifier}{sharedLibraryExtension}"
+    if library in info.binaries.get(platform, ()):
+        return
+    others = ", ".join(sorted(p for p in info.binaries if info.binaries[p])) or "none"
+    raise FMUFormatError(
+        f"{info.path}: no binary for this platform ({platform}): the FMU has no "
+        f"binaries/{platform}/{library} (it has binaries for: {others}); it cannot run here")
 
 
 def _bound(sv, key: str) -> float | None:
@@ -577,12 +639,12 @@ def extract_fmu(path: str | os.PathLike) -> Path:
         stem = "".join(c if c.isascii() and (c.isalnum() or c in "_-") else "_"
                        for c in path.stem)
         folder = Path(tempfile.mkdtemp(prefix=f"quadfmu_{stem}_", dir=extraction_root()))
-        try:
+        try:  # within the archive limits, held while unpacking (docs/cosim.md)
             with zipfile.ZipFile(path) as archive:
-                for name in archive.namelist():
-                    if name.startswith("/") or ".." in Path(name).parts or "\\" in name:
-                        raise FMUFormatError(f"{path}: unsafe entry {name!r} in the archive")
-                archive.extractall(folder)
+                unpack(archive, path, folder, MODEL_DESCRIPTION, "FMU")
+        except ArchiveError as exc:
+            shutil.rmtree(folder, ignore_errors=True)
+            raise FMUFormatError(str(exc)) from None
         except BaseException:
             shutil.rmtree(folder, ignore_errors=True)
             raise

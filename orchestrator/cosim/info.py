@@ -17,6 +17,17 @@ def _feeds(info, name: str) -> str:
     return f"feeds through from {' '.join(inputs)}{suffix}"
 
 
+def _binaries(info) -> str:
+    from orchestrator.cosim.fmu import FMUFormatError, check_runnable
+
+    listed = ", ".join(sorted(p for p, files in info.binaries.items() if files)) or "none"
+    try:
+        check_runnable(info)
+    except FMUFormatError:
+        return f"{listed} (none for this platform: it cannot run here)"
+    return listed
+
+
 def describe(path: Path) -> str:
     """The text ``quadfmu info`` prints for one FMU.
 
@@ -33,6 +44,7 @@ def describe(path: Path) -> str:
         f"{md.modelName}  ({Path(path).name}, FMI {md.fmiVersion}, {md.generationTool})",
         f"  {md.description or ''}".rstrip(),
         f"  guid {md.guid}",
+        f"  binaries: {_binaries(info)}",
     ]
     if md.defaultExperiment is not None:
         de = md.defaultExperiment

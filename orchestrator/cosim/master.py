@@ -71,8 +71,10 @@ from orchestrator.cosim.assembly import Assembly, AssemblyError, CheckedAssembly
 from orchestrator.cosim.fmu import (
     LOG_SEQ,
     FMUError,
+    FMUFormatError,
     FMUInstance,
     StatusWarning,
+    check_runnable,
     format_failure,
     remove_extracted,
 )
@@ -336,7 +338,13 @@ def prepare(assembly: Assembly | str | os.PathLike, options: RunOptions) -> Chec
         )
     if options.record is not None:
         assembly = assembly.with_record(options.record)
-    return check_assembly(assembly)
+    checked = check_assembly(assembly)
+    for name, info in checked.infos.items():  # a library this machine can load, or refuse
+        try:
+            check_runnable(info)
+        except FMUFormatError as exc:
+            raise AssemblyError(f"component {name!r}: {exc}") from None
+    return checked
 
 
 def run(
@@ -566,7 +574,8 @@ class _Layout:
             try:
                 self.sink(chunk)
             except Exception as exc:  # a full disk, a closed file: not the FMUs' doing
-                raise _SinkFailure(exc, float(chunk["time"][0])) from exc
+                at = getattr(exc, "time", None)  # a CSVStream says which row it stopped at
+                raise _SinkFailure(exc, float(chunk["time"][0]) if at is None else at) from exc
         if self.keep:
             self.chunks.append(chunk)
 
@@ -1140,9 +1149,14 @@ def _python_failure(layout: _Layout, where: _Where, checked: CheckedAssembly,
 
 
 def _sink_failure(layout: _Layout, where: _Where, exc: _SinkFailure) -> SimulationError:
-    reason = f"{type(exc.exc).__name__}: {exc.exc}"
-    message = (f"the record's sink failed on the chunk of rows that starts at "
-               f"t = {exc.time!r} s, and the run ended: {reason}")
+    error = exc.exc
+    if isinstance(error, OSError) and error.filename:  # name the file, not just the errno
+        reason = f"{error.strerror or error}: {error.filename}"
+        rows = "writing the rows from"
+    else:
+        reason = f"{type(error).__name__}: {error}"
+        rows = "on the chunk of rows that starts at"
+    message = f"the record's sink failed {rows} t = {exc.time!r} s, and the run ended: {reason}"
     return SimulationError(message, _finished(layout, where.rows), None, "sink", exc.time,
                            None, reason)
 

@@ -28,10 +28,10 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.cosim.files import atomic_write_with
+from orchestrator.cosim.files import atomic_write_with, open_replacing
 
-__all__ = ["CSVStream", "read_csv", "read_npz", "shift_interval_columns", "to_2d",
-           "write_csv", "write_npz"]
+__all__ = ["CSVStream", "StreamWriteError", "read_csv", "read_npz", "shift_interval_columns",
+           "to_2d", "write_csv", "write_npz"]
 
 _EMPTY_FIELD = re.compile(r"(?<=,)(?=,|$)|^(?=,)|^$", re.MULTILINE)
 
@@ -118,9 +118,6 @@ def write_csv(result: np.ndarray, path: str | os.PathLike) -> Path:
     names = result.dtype.names
     if names is None or result.ndim != 1:
         raise ValueError("expected a 1-D structured array")
-    for name in names:
-        if "," in name or "\n" in name or '"' in name:
-            raise ValueError(f"field name {name!r} cannot be written to this CSV")
     header = _header(names).encode("utf-8")
 
     def write(handle) -> None:
@@ -170,6 +167,26 @@ def _pieces(result: np.ndarray):
         yield len(piece), _lines(piece).encode("utf-8")
 
 
+class StreamWriteError(OSError):
+    """A write of :class:`CSVStream` that the system refused (a full disk, a file size
+    limit): the system's errno and reason, the file, and where the file stops.
+
+    Attributes
+    ----------
+    filename : str
+        The stream's file.
+    time : float or None
+        ``time`` of the first row that could not be written (the file ends before it).
+    rows : int
+        Rows the file holds, whole.
+    """
+
+    def __init__(self, exc: OSError, path: Path, time: float | None, rows: int):
+        super().__init__(exc.errno, exc.strerror or str(exc), str(path))
+        self.time = time
+        self.rows = rows
+
+
 class CSVStream:
     """Write a record to CSV chunk by chunk as a run goes (same format as :func:`write_csv`).
 
@@ -177,8 +194,10 @@ class CSVStream:
     lines, a few dozen rows at a time, straight to the file (no buffer), so the file holds
     complete, parseable rows whenever Python code runs (a signal handler too). Memory is
     a few rows' text. A write that fails (a full disk, a file size limit) cuts the file
-    back to the end of the last piece of rows written whole, then raises: the file keeps
-    the :attr:`rows` rows counted and nothing else.
+    back to the end of the last piece of rows written whole, then raises
+    :class:`StreamWriteError` (the file, and the time of the first row not written): the
+    file keeps the :attr:`rows` rows counted and nothing else, and every later write
+    raises the same error without writing (a retry would append rows out of order).
 
     Parameters
     ----------
@@ -188,13 +207,11 @@ class CSVStream:
     """
 
     def __init__(self, path: str | os.PathLike, names):
-        for name in names:
-            if "," in name or "\n" in name or '"' in name:
-                raise ValueError(f"field name {name!r} cannot be written to this CSV")
         self.path = Path(path)
         self.names = tuple(names)
         self.rows = 0
-        self._handle = open(self.path, "wb", buffering=0)  # noqa: SIM115
+        self.failed: StreamWriteError | None = None
+        self._handle = open_replacing(self.path)  # a link there is replaced, not followed
         self._whole = 0  # bytes of the header and of the rows written whole
         self._append(_header(self.names).encode("utf-8"))
         self._whole = self._handle.tell()
@@ -203,10 +220,19 @@ class CSVStream:
         """Append the rows of a structured chunk (its fields the stream's names)."""
         if chunk.dtype.names != self.names:
             raise ValueError(f"{self.path}: chunk fields differ from the header")
+        if self.failed is not None:  # the file ends at the rows before the failure
+            raise self.failed
+        first = 0  # index in the chunk of the piece's first row
         for rows, data in _pieces(chunk):
-            self._append(data)
+            try:
+                self._append(data)
+            except OSError as exc:
+                time = float(chunk["time"][first]) if "time" in self.names else None
+                self.failed = StreamWriteError(exc, self.path, time, self.rows)
+                raise self.failed from exc
             self._whole = self._handle.tell()
             self.rows += rows
+            first += rows
 
     __call__ = write
 
@@ -231,8 +257,7 @@ class CSVStream:
                 os.fsync(handle.fileno())
             except OSError:  # the rows are in the file; a device that cannot sync
                 pass
-            handle.close()
-            os.chmod(self.path, 0o644)
+            handle.close()  # the file was made 0644 (open_replacing): no chmod by name
         return self.path
 
     def __enter__(self) -> CSVStream:
@@ -249,8 +274,13 @@ def read_csv(path: str | os.PathLike) -> np.ndarray:
     columns; a column holding text (a String output) reads as a unicode column.
     """
     text = Path(path).read_text(encoding="utf-8")
-    header, _, body = text.partition("\n")
-    names = tuple(header.strip().split(","))
+    if text.startswith('"') or '"' in text.partition("\n")[0]:  # quoted names (csv rules)
+        buffer = io.StringIO(text)
+        names = tuple(next(csv.reader(buffer), ()))
+        body = text[buffer.tell():]
+    else:
+        header, _, body = text.partition("\n")
+        names = tuple(header.strip().split(","))
     if not names or names == ("",):
         raise ValueError(f"{path}: no header")
     lines = body[:-1] if body.endswith("\n") else body

@@ -13,6 +13,7 @@ import sys
 from pathlib import Path
 
 from orchestrator import resources
+from orchestrator.cosim.files import atomic_write_with
 
 
 def _rows() -> list[tuple[str, str, str, int, str]]:
@@ -62,8 +63,9 @@ def cmd_fmus(args) -> int:
             return usage_error(f"--copy {out}: already holds {', '.join(clash)}; give "
                                "--force to replace them")
         out.mkdir(parents=True, exist_ok=True)
-        for path in found.values():
-            shutil.copyfile(path, out / path.name)
+        for path in found.values():  # replaced atomically: a link there is not followed
+            with path.open("rb") as source:
+                atomic_write_with(out / path.name, lambda h, s=source: shutil.copyfileobj(s, h))
         print(f"copied {len(found)} FMUs from {folder} to {out}")
         return 0
     rows = _rows()

@@ -29,6 +29,7 @@ from pathlib import Path
 
 from orchestrator import resources
 from orchestrator.cosim import master
+from orchestrator.cosim.files import atomic_write, open_replacing
 from orchestrator.study.common import log
 from orchestrator.study.verbs import CHILDREN, add_options, option, options_from_args
 
@@ -144,7 +145,7 @@ def _run(argv, cwd: Path, log_path: Path) -> tuple[int, float]:
     what it keeps, removing its extracted FMUs); then the interruption goes on up.
     """
     t = time.perf_counter()
-    with open(log_path, "w") as fh:
+    with open_replacing(log_path) as fh:  # a link there is replaced, not followed
         proc = subprocess.Popen([sys.executable, "-m", "orchestrator.cli", *argv], cwd=cwd,
                                 stdout=fh, stderr=subprocess.STDOUT, text=True,
                                 start_new_session=True)
@@ -263,10 +264,10 @@ def _write_report(out: Path, opts: ReproduceOptions, done: list, total: float) -
             lines += [_relink(_demote_headings(report.read_text()), name), ""]
         else:
             lines += [f"(no report: the step failed, see `{name}.log`)", ""]
-    (out / "report.md").write_text("\n".join(lines))
+    atomic_write(out / "report.md", "\n".join(lines))
     summary = {n: {"exit": c, "wall_s": w} for n, _, c, w, _ in done}
     summary["total_wall_s"] = total
-    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
 def _cmd(args) -> int:

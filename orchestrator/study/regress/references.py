@@ -73,7 +73,7 @@ def run_alone(job: dict, workdir: Path, python: str | None = None, timeout: floa
 
     workdir.mkdir(parents=True, exist_ok=True)
     job_path, out_path = workdir / "job.json", workdir / "out.npz"
-    job_path.write_text(json.dumps(job))
+    atomic_write(job_path, json.dumps(job))
     proc = subprocess.run([python or sys.executable, "-I", str(WORKER_SCRIPT),
                            str(job_path), str(out_path)], capture_output=True, text=True,
                           cwd=workdir, timeout=timeout)

@@ -24,12 +24,32 @@ BUNDLED = ("fmu_base", "plant_fmu", "controller_fmu", "orchestrator")
 # ---------------------------------------------------------------------------------------
 
 
+def _replace_with(path: Path, write, mode: str = "w") -> None:
+    """Write a temporary file beside ``path`` and move it over ``path``: a link there is
+    replaced, never written through (this script imports no quadfmu module, so it does
+    what ``orchestrator.cosim.files.atomic_write_with`` does with the standard library)."""
+    import os
+    import tempfile
+
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode, **({"newline": "\n"} if "b" not in mode else {})) as handle:
+            write(handle)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def write_csv(path: Path, names: list[str], rows: np.ndarray) -> None:
     """``time,<names>`` then one row per line, 17 significant digits (exact round trip)."""
-    with path.open("w", newline="\n") as handle:
+    def write(handle) -> None:
         handle.write(",".join(["time", *names]) + "\n")
         for row in rows:
             handle.write(",".join(f"{v:.17g}" for v in row) + "\n")
+
+    _replace_with(Path(path), write)
 
 
 def read_csv(path: Path) -> tuple[list[str], np.ndarray]:
@@ -124,7 +144,8 @@ def _release_at_exit(library: str, unzipdir: str) -> None:
 def _worker(job_path: str, out_path: str) -> int:
     job = json.loads(Path(job_path).read_text())
     res = simulate_alone(job)
-    np.savez(out_path, time=res["time"], y=res["y"], origins=json.dumps(res["origins"]))
+    _replace_with(Path(out_path), lambda h: np.savez(h, time=res["time"], y=res["y"],
+                                                     origins=json.dumps(res["origins"])), "wb")
     return 0
 
 
