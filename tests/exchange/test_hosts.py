@@ -204,13 +204,16 @@ def test_c_host_runs_every_fmu_bit_identical_to_fmpy(c_host, unzipped, built_fmu
 
 def test_c_host_plant_then_pid_in_one_process(c_host, unzipped, built_fmus, fmpy_records,
                                               tmp_path):
-    jobs = [job(n, unzipped[n], built_fmus[n], tmp_path / f"{n}.csv")
-            for n in ("QuadrotorPlant", "PositionPID")]
+    """Each loaded, run and freed in turn: a new instance after every earlier one was freed
+    finds the interpreter running (numpy cannot be imported twice), and the host exits 0."""
+    order = ("QuadrotorPlant", "PositionPID", "QuadrotorPlant")
+    jobs = [job(n, unzipped[n], built_fmus[n], tmp_path / f"{k}_{n}.csv")
+            for k, n in enumerate(order)]
     proc = run_host(c_host, *jobs)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "all jobs ran" in proc.stdout
-    for n in ("QuadrotorPlant", "PositionPID"):
-        np.testing.assert_array_equal(read_host_csv(tmp_path / f"{n}.csv"), fmpy_records[n])
+    for k, n in enumerate(order):
+        np.testing.assert_array_equal(read_host_csv(tmp_path / f"{k}_{n}.csv"), fmpy_records[n])
 
 
 def test_c_host_two_fmus_instantiated_from_two_threads_at_once(c_host, unzipped, built_fmus,
