@@ -186,7 +186,12 @@ def test_other_tools_read_our_archive(archive):
         structure = ssp.system_structure
         assert [e.name for e in structure.system.elements] == [
             "trajectory", "position", "attitude", "plant"]
-        assert structure.check_connections(unconnected_inputs=True) == []
+        # every input connected but the plant's external disturbances (0 unless a
+        # disturbance component drives them: docs/ports.md)
+        unconnected = structure.check_connections(unconnected_inputs=True)
+        assert sorted(unconnected) == sorted(
+            f"Input connector has no inbound connections: plant.{n}"
+            for n in ("Fd_x", "Fd_y", "Fd_z", "Md_x", "Md_y", "Md_z")), unconnected
 
 
 def foreign_archive(paper, path: Path) -> Path:
