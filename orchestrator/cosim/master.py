@@ -75,6 +75,7 @@ from orchestrator.cosim.fmu import (
     FMUInstance,
     StatusWarning,
     check_runnable,
+    extract_fmu,
     format_failure,
     remove_extracted,
 )
@@ -318,6 +319,10 @@ class RunOptions:
 def prepare(assembly: Assembly | str | os.PathLike, options: RunOptions) -> CheckedAssembly:
     """Load (if a path), apply the overrides and check an assembly; nothing is instantiated.
 
+    Each FMU must have a binary for this platform, and is unpacked (once per process,
+    within the archive limits, docs/cosim.md): a broken archive is refused here, before
+    any file of a run is written.
+
     Returns
     -------
     CheckedAssembly
@@ -339,9 +344,10 @@ def prepare(assembly: Assembly | str | os.PathLike, options: RunOptions) -> Chec
     if options.record is not None:
         assembly = assembly.with_record(options.record)
     checked = check_assembly(assembly)
-    for name, info in checked.infos.items():  # a library this machine can load, or refuse
-        try:
+    for name, info in checked.infos.items():  # a library this machine can load, unpacked
+        try:  # within the archive limits (once per process): refused before any run
             check_runnable(info)
+            extract_fmu(info.path)
         except FMUFormatError as exc:
             raise AssemblyError(f"component {name!r}: {exc}") from None
     return checked
