@@ -277,6 +277,9 @@ class Assembly:
         The file the assembly was read from (not compared).
     fmu_dir_origin : str
         Where ``fmu_dir`` came from, for messages (not compared).
+    fmu_dir_given : bool
+        Whether ``fmu_dir`` was given (``--fmu-dir``, :meth:`with_fmu_dir`) rather than
+        read from the file: a given folder must exist (not compared).
 
     An FMU named by a bare file name that is not in ``fmu_dir`` is taken from quadfmu's
     packaged FMUs when one has that name (:func:`locate_fmu`; docs/cosim.md, FMU look-up).
@@ -291,6 +294,7 @@ class Assembly:
     fmu_dir: Path = Path(".")
     source: Path | None = field(default=None, compare=False)
     fmu_dir_origin: str = field(default="", compare=False)
+    fmu_dir_given: bool = field(default=False, compare=False)
 
     # -- look-ups --------------------------------------------------------------------
 
@@ -401,7 +405,7 @@ class Assembly:
                      origin: str = "the FMU folder given (--fmu-dir)") -> Assembly:
         """Look FMU files up in another folder (``origin``: how messages name it)."""
         return dataclasses.replace(self, fmu_dir=Path(fmu_dir).resolve(),
-                                   fmu_dir_origin=origin)
+                                   fmu_dir_origin=origin, fmu_dir_given=True)
 
     def with_fmu(self, name: str, fmu: str | os.PathLike) -> tuple[Assembly, tuple[str, ...]]:
         """Replace the FMU of one component, keeping the parameters the new FMU declares.
@@ -855,6 +859,8 @@ def locate_fmu(assembly: Assembly, fmu: str | os.PathLike, component: str) -> Pa
         Naming every place looked in, the closest FMU file name there, and
         ``--fmu-dir``.
     """
+    if assembly.fmu_dir_given and not Path(assembly.fmu_dir).is_dir():
+        raise AssemblyError(f"{assembly.fmu_dir_origin}: {assembly.fmu_dir} is not a folder")
     places = fmu_places(assembly, fmu)
     for path, _ in places:
         if path.is_file():

@@ -13,7 +13,6 @@ import sys
 import zipfile
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from orchestrator import resources
@@ -47,11 +46,24 @@ def rebuilt(src: Path, dest: Path, build: str) -> Path:
     return dest
 
 
+def fly(assembly: str, cwd: Path) -> tuple[int, bool]:
+    """``master.run(assembly, t_end=0.01)`` in a Python of its own (a flight in this
+    process would leave the FMUs' bundled pythonfmu in sys.modules for later test files
+    that build FMUs); returns (rows, all plant.z finite)."""
+    code = ("import sys, numpy as np; from orchestrator.cosim import master; "
+            "rec = master.run(sys.argv[1], t_end=0.01); "
+            "print(len(rec), bool(np.isfinite(rec['plant.z']).all()))")
+    proc = subprocess.run([sys.executable, "-c", code, assembly], capture_output=True,
+                          text=True, timeout=120, cwd=cwd)
+    assert proc.returncode == 0, proc.stderr
+    rows, finite = proc.stdout.split()
+    return int(rows), finite == "True"
+
+
 def test_a_copied_assembly_flies_with_the_packaged_fmus(copied):
     checked = check_assembly(load_assembly(copied, check=False))
     assert {Path(i.path).parent for i in checked.infos.values()} == {PACKAGED.resolve()}
-    rec = master.run(copied, t_end=0.01)
-    assert len(rec) == 11 and np.isfinite(rec["plant.z"]).all()
+    assert fly(str(copied), copied.parent) == (11, True)
 
 
 def test_the_assemblys_folder_comes_first(copied, tmp_path):
@@ -100,8 +112,7 @@ def test_fmus_of_different_builds_from_different_places_are_refused(copied):
 
 def test_assemblies_by_packaged_name_from_any_folder(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    rec = master.run("paper", t_end=0.01)
-    assert len(rec) == 11
+    assert fly("paper", tmp_path) == (11, True)
     assert load_assembly("paper.toml", check=False).source == PAPER.resolve()
     with pytest.raises(AssemblyError) as err:
         load_assembly("papr")
@@ -124,3 +135,9 @@ def test_simulate_names_each_fmu_file_flown(copied, tmp_path):
     report = (out / "report.md").read_text()
     for component, path in flown.items():
         assert f"| {component} | `{path}` |" in report
+
+
+def test_a_given_fmu_folder_must_exist(copied, tmp_path):
+    with pytest.raises(AssemblyError, match=r"the FMU folder given \(--fmu-dir\): "
+                                            rf"{tmp_path / 'typo'} is not a folder"):
+        master.prepare(copied, master.RunOptions(fmu_dir=tmp_path / "typo"))
