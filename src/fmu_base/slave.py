@@ -141,6 +141,7 @@ class QuadSlave(Fmi2Slave):
         self._u = [float(v.start) for v in self.INPUTS]
         self._y = [float(v.start) for v in self.OUTPUTS]
         self._in_names = tuple(v.name for v in self.INPUTS)
+        self._out_names = tuple(v.name for v in self.OUTPUTS)
         self._register_all()
         self._make_tables()
         self._track_path()
@@ -476,13 +477,21 @@ class QuadSlave(Fmi2Slave):
                 self._fail(f"t={current_time:.6g}: input {', '.join(bad)} is not finite ({u})")
                 return False
         try:
-            self._y[:] = law.step(current_time, step_size, u)
+            y = law.step(current_time, step_size, u)
         except StepError as e:
             self._fail(f"t={current_time:.6g}: {e}")
             return False
         except Exception as e:
             self._fail(f"t={current_time:.6g}: {type(e).__name__}: {e}")
             return False
+        s = sum(y)
+        if s - s != 0.0:  # an output NaN or inf (or finite outputs whose sum overflowed)
+            bad = [n for n, x in zip(self._out_names, y, strict=True) if not math.isfinite(x)]
+            if bad:  # never returned as OK: the outputs keep their values before the step
+                self._fail(f"t={current_time:.6g}: output {', '.join(bad)} is not finite "
+                           "after the step (the law's state diverged; a parameter too large?)")
+                return False
+        self._y[:] = y
         return True
 
     # -- FMU state --------------------------------------------------------

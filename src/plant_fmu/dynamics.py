@@ -519,26 +519,31 @@ def _rk4(s, t, hs, n, u, amp, c, motor, check, _rhs=_rhs):
     if d1_on:
         sn = sin(fr * t + ph)
         d0 = (ax * sn, ay * sn, az * sn)
-    for j in range(n):
-        t0 = t + j * hs
-        if d1_on:
-            sn = sin(fr * (t0 + hh) + ph)
-            d1 = (ax * sn, ay * sn, az * sn)
-            sn = sin(fr * (t0 + hs) + ph)
-            d2 = (ax * sn, ay * sn, az * sn)
-        if motor is not None:
-            uA, uB, uC = motor(2 * j), motor(2 * j + 1), motor(2 * j + 2)
-        k1 = _rhs(s, *uA, *d0, c)
-        k2 = _rhs([a + hh * b for a, b in zip(s, k1, strict=True)], *uB, *d1, c)
-        k3 = _rhs([a + hh * b for a, b in zip(s, k2, strict=True)], *uB, *d1, c)
-        k4 = _rhs([a + hs * b for a, b in zip(s, k3, strict=True)], *uC, *d2, c)
-        s = [
-            a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
-            for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
-        ]
-        if check is not None:
-            check(s, t0 + hs)
-        d0 = d2
+    t0 = t
+    try:  # free unless raised: a stage that overflows (sin(inf)) is a diverged state
+        for j in range(n):
+            t0 = t + j * hs
+            if d1_on:
+                sn = sin(fr * (t0 + hh) + ph)
+                d1 = (ax * sn, ay * sn, az * sn)
+                sn = sin(fr * (t0 + hs) + ph)
+                d2 = (ax * sn, ay * sn, az * sn)
+            if motor is not None:
+                uA, uB, uC = motor(2 * j), motor(2 * j + 1), motor(2 * j + 2)
+            k1 = _rhs(s, *uA, *d0, c)
+            k2 = _rhs([a + hh * b for a, b in zip(s, k1, strict=True)], *uB, *d1, c)
+            k3 = _rhs([a + hh * b for a, b in zip(s, k2, strict=True)], *uB, *d1, c)
+            k4 = _rhs([a + hs * b for a, b in zip(s, k3, strict=True)], *uC, *d2, c)
+            s = [
+                a + h6 * (b1 + 2.0 * (b2 + b3) + b4)
+                for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4, strict=True)
+            ]
+            if check is not None:
+                check(s, t0 + hs)
+            d0 = d2
+    except (ValueError, OverflowError) as exc:
+        raise StepError(f"state diverged in the RK4 sub-step from t={t0:.6g} s: a stage "
+                        f"is not finite ({exc})") from None
     return s
 
 
