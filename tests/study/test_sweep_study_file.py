@@ -27,6 +27,9 @@ from tests.study.conftest import PAPER, TINY
     (('"plant.noise_std"', '"plant.noise"'), "set"),
     (('metrics = ["rms_ex"', 'metrics = ["rms_q"'), "metrics"),
     (("seed = 11", "seed = 11\nsamples = 4"), "samples"),
+    (("std = 0.1", "std = nan"), "uncertain[1].std"),
+    (("std = 0.1", "std = -0.1"), "uncertain[1].std"),
+    (("std = 0.1", "std = inf"), "uncertain[1].std"),
 ])
 def test_bad_study_refused_with_exit_2_naming_the_key(tmp_path, capsys, change, key):
     bad = tmp_path / "bad.toml"
@@ -41,9 +44,14 @@ def test_bad_study_refused_with_exit_2_naming_the_key(tmp_path, capsys, change, 
 
 def test_bad_options_exit_2(tmp_path, capsys, tiny):
     assert main(["sweep", str(tiny), "--out", str(tmp_path / "o"), "--runs", "0"]) == 2
-    assert "--runs" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "--runs = 0: must be between 1 and" in err and "Traceback" not in err
     assert main(["sweep", str(tiny), "--out", str(tmp_path / "o"), "--workers", "0"]) == 2
+    err = capsys.readouterr().err
+    assert "workers = 0: must be an integer >= 1" in err and "Traceback" not in err
     assert main(["sweep", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "missing.toml" in capsys.readouterr().err
+    assert not (tmp_path / "o" / "study.toml").exists()
 
 
 def test_resolved_study_reads_back_equal(tiny, tmp_path):
