@@ -329,6 +329,48 @@ def test_a_full_disk_names_the_file_and_the_time_of_the_first_row_lost(tmp_path)
     assert json.loads((out / "metrics.json").read_text())["n_rows_written"] == len(rec)
 
 
+RETRY = textwrap.dedent("""
+    import json, resource, signal, sys
+    import numpy as np
+    from orchestrator.cosim.record import CSVStream, StreamWriteError
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (60_000, 60_000))
+    rec = np.zeros(4000, dtype=[("time", "f8"), ("a.y", "f8")])
+    rec["time"] = np.arange(4000) * 1e-3
+    rec["a.y"][2000:] = np.pi  # later rows are longer than the first ones
+    out = {}
+    with CSVStream(sys.argv[1], rec.dtype.names) as stream:
+        try:
+            stream.write(rec)
+        except StreamWriteError as exc:
+            out["first"] = [exc.time, exc.rows, exc.filename]
+        size = stream._handle.tell()
+        try:
+            stream.write(rec)  # what the master's clean-up does: hand the chunk again
+        except StreamWriteError as exc:
+            out["again"] = [exc.time, exc.rows]
+        out["grew"] = stream._handle.tell() - size
+    print(json.dumps(out))
+""")
+
+
+def test_a_stream_that_failed_refuses_later_writes(tmp_path):
+    """After a failed write the stream raises again without writing: handing it the
+    chunk again used to append its first rows after the last whole piece (time going
+    back to 0 in result.csv, seen under a 1 MB limit)."""
+    path = tmp_path / "r.csv"
+    proc = subprocess.run([sys.executable, "-c", RETRY, str(path)], cwd=REPO,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = json.loads(proc.stdout)
+    time_lost, rows, name = out["first"]
+    assert name == str(path) and rows > 2000
+    assert_allclose(time_lost, rows * 1e-3, rtol=0, atol=1e-12)
+    assert out["again"] == out["first"][:2] and out["grew"] == 0
+    rec = record.read_csv(path)
+    assert len(rec) == rows and np.all(np.diff(rec["time"]) > 0)
+
+
 # -- archives refused before the run --------------------------------------------------------
 
 

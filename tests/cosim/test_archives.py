@@ -19,7 +19,9 @@ import textwrap
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
+import pythonfmu.builder  # noqa: F401  (first: an FMU run in this process would shadow it)
 
 from orchestrator.cosim import archive as archive_mod
 from orchestrator.cosim import ssp as ssp_mod
@@ -367,3 +369,56 @@ def test_the_cache_is_bounded_and_never_removes_an_entry_in_use(tmp_path, ssp_ar
     removed = ssp_mod.clean_cache(cache)
     assert [p.name.split("-")[0] for p in removed] == ["first"]
     assert [p.name.split("-")[0] for p in _entries(cache)] == ["third"]
+
+
+# -- what held, and must keep holding -------------------------------------------------
+
+
+@pytest.mark.parametrize("source", ["%2e%2e/Trajectory.fmu", "resources/%2E%2E/%2e%2e/T.fmu",
+                                    "/etc/Trajectory.fmu", "file:///etc/Trajectory.fmu",
+                                    "%2Fetc%2FTrajectory.fmu"])
+def test_escaped_and_absolute_ssp_sources_are_refused(tmp_path, ssp_archive, source):
+    bad = rebuild(ssp_archive, tmp_path / "src.ssp", md=lambda d: d.replace(
+        b'source="resources/Trajectory.fmu"', f'source="{source}"'.encode(), 1))
+    with pytest.raises(AssemblyError, match=re.escape(f"source {source!r} (only relative "
+                                                      "paths inside the archive)")):
+        ssp_mod.read_ssp(bad, cache_dir=tmp_path / "cache")
+
+
+def test_a_connection_from_an_input_is_refused(tmp_path):
+    import dataclasses
+
+    from orchestrator.cosim.assembly import Connection, check_assembly
+
+    a = load_assembly(PAPER, fmu_dir=FMUS, check=False)
+    wrong = dataclasses.replace(a, connections=(*a.connections, Connection(
+        "attitude", "plant", (("phid", "Fd_x"),))))
+    with pytest.raises(AssemblyError, match=r"attitude\.phid is an input, not an output \(a "
+                       r"connection runs from an output to an input\)"):
+        check_assembly(wrong)
+
+
+def test_two_instances_of_one_fmu_are_independent(tmp_path):
+    """Two instances of QfTestGain with gains 2 and 3 on one source: each output is its
+    own gain times the source, from the same library loaded once."""
+    sys.path.insert(0, str(REPO / "tests" / "cosim" / "fmu_src"))
+    import qf_test_build
+
+    from orchestrator.cosim.assembly import Assembly, Component, Connection, Experiment
+    from orchestrator.cosim.master import run
+
+    built = qf_test_build.build_test_fmus()
+    folder = built["source"].parent
+    asm = Assembly(
+        name="two", experiment=Experiment(step=0.1, t_end=1.0, ordering="gauss-seidel",
+                                          order=("s", "g2", "g3")),
+        components=(Component("s", built["source"].name, parameters={"y0": 1.0}),
+                    Component("g2", built["gain"].name, parameters={"k": 2.0}),
+                    Component("g3", built["gain"].name, parameters={"k": 3.0})),
+        connections=(Connection("s", "g2", (("y", "u"),)), Connection("s", "g3", (("y", "u"),))),
+        fmu_dir=folder)
+    rec = run(asm)
+    assert rec["s.y"].std() > 0
+    # y is an interval output of QfTestGain: row k holds k * u over [t_k, t_k+1)
+    np.testing.assert_allclose(rec["g2.y"][:-1], 2.0 * rec["s.y"][1:], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(rec["g3.y"][:-1], 3.0 * rec["s.y"][1:], rtol=1e-15, atol=0)
