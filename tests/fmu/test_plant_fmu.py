@@ -149,6 +149,25 @@ def test_fmu_equals_pure_law(built_fmus, tmp_path):
     assert_allclose(res["y"], np.asarray(ref), rtol=1e-12, atol=1e-12)
 
 
+def test_fmu_disturbance_inputs_equal_pure_law(built_fmus, tmp_path):
+    """The six disturbance inputs set through FMI (docs/ports.md): FMU == law to 1e-12,
+    and they move the flight (world force and body torque, held over each step)."""
+    params = {"noise_std": 0.005, "seed": 5, "psi0": 0.8}
+    rng = np.random.default_rng(9)
+    u = np.hstack([_inputs(300, 4), rng.normal(0, [0.5, 0.5, 0.5, 0.002, 0.002, 0.002],
+                                              size=(300, 6))])
+    names = [*IN, "Fd_x", "Fd_y", "Fd_z", "Md_x", "Md_y", "Md_z"]
+    job = {"params": params, "inputs": u.tolist(), "input_names": names, "h": 1e-3}
+    res = drive(built_fmus["QuadrotorPlant"], job, tmp_path)
+    assert_clean(res)
+    law = QuadrotorPlantLaw(PlantParams(**params))
+    ref = [law.initial_outputs(0.0)] + [law.step(k * 1e-3, 1e-3, list(u[k])) for k in range(300)]
+    assert_allclose(res["y"], np.asarray(ref), rtol=1e-12, atol=1e-12)
+    (tmp_path / "calm").mkdir()
+    calm = run_plant(built_fmus, tmp_path / "calm", params, u[:, :4])
+    assert np.abs(col(res, "x")[-1] - col(calm, "x")[-1]) > 2e-4  # measured 7e-4 m
+
+
 def test_state_save_restore_continues_identically(built_fmus, tmp_path):
     params = {"noise_std": 0.005, "noise_std_rate": 0.01, "seed": 3}
     res = run_plant(built_fmus, tmp_path, params, _inputs(200, 2), save_at=50, restore=True)
