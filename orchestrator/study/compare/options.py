@@ -101,7 +101,8 @@ class CompareOptions:
     plot_every: int = 10
     assembly: str = option(str(PAPER_ASSEMBLY), help="assembly file")
     fmu_dir: str | None = option(None, type=str,
-                                 help="where to find the FMUs (default: fmus/)")
+                                 help="where to find the FMUs (default: the assembly's, then the "
+                                      "packaged ones)")
     workers: int | None = option(None, type=int,
                                  help="worker processes (default: one per core; 1: in this "
                                       "process)")

@@ -52,8 +52,11 @@ def register(subparsers) -> None:
                     "records new inputs from closed-loop runs and regenerates the references.",
     )
     p.add_argument("--update", action="store_true", help="regenerate inputs and references")
-    p.add_argument("--fmu-dir", default=None, help="FMU folder (default: fmus/)")
-    p.add_argument("--data", default=None, help="reference folder (default: tests/data/regress)")
+    p.add_argument("--fmu-dir", default=None,
+                   help="FMU folder (default: the packaged FMUs, fmus/ in a checkout)")
+    p.add_argument("--data", default=None,
+                   help="reference folder (default: the packaged references, "
+                        "tests/data/regress/ in a checkout; --update needs it outside one)")
     p.add_argument("--only", nargs="*", help="check only these FMUs (by name)")
     p.add_argument("--workers", type=int, default=2, help="FMU processes at a time (default 2)")
     p.set_defaults(func=cmd_regress)

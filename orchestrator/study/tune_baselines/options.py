@@ -161,7 +161,8 @@ class TuneOptions:
     update_defaults: bool = option(
         False, help="rewrite src/controller_fmu/data/baseline_gains.json with the result")
     fmu_dir: str | None = option(None, type=str,
-                                 help="where to find the FMUs (default: fmus/)")
+                                 help="where to find the FMUs (default: the assembly's, then the "
+                                      "packaged ones)")
     workers: int | None = option(None, type=int,
                                  help="worker processes (default: one per core; 1: in this "
                                       "process)")
