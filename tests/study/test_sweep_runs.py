@@ -51,6 +51,10 @@ def test_replayed_run_equals_its_row(serial, tmp_path):
     for key in ("rms_ex", "rms_ey", "rms_ez", "effort_M", "saturated_steps_after_1s"):
         assert metrics[key] == row[key]
     assert (out / "result.csv").is_file()
+    # the replay's report says what flew, and tables no paper row for a drawn plant
+    assert metrics["controllers"]["position"]["fmu"] == "PositionPID"
+    assert metrics["paper_table2"]["row"] is None
+    assert "scenario is not the paper's" in metrics["paper_table2"]["why_not"]
     assert main(["sweep", "--replay", str(serial), "--run", "d000009-pid",
                  "--out", str(out)]) == 2
 

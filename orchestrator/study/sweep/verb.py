@@ -379,7 +379,7 @@ def _replay(args) -> int:
     record.write_csv(rec, out / "result.csv")
     info = {"assembly": f"{plan.study.name}: {spec.run_id}", "wall_time_s": wall,
             "run_id": spec.run_id, "failed": str(failed) if failed else None}
-    report.simulate_report(rec, out, info)
+    report.simulate_report(rec, out, info, plan=_report_plan(spec))
     mine = metrics_of(rec) if failed is None else {k: math.nan for k in METRICS}
     rows = {r["run_id"]: r for r in journal_rows}
     row = rows.get(spec.run_id)
@@ -389,6 +389,17 @@ def _replay(args) -> int:
               f"its row in {src}/runs.csv")
     print(f"wrote {out}/result.csv, metrics.json, report.md ({len(rec)} rows, {wall:.1f} s)")
     return 0
+
+
+def _report_plan(spec):
+    """What the replayed run's report says flew (controllers, the paper's row or why
+    none): :func:`orchestrator.study.report.metrics_plan` of the run's assembly."""
+    from orchestrator.cosim import master
+    from orchestrator.study import report
+    from orchestrator.study.sweep.runone import build_assembly
+
+    options = master.RunOptions(params=dict(spec.params) or None)
+    return report.metrics_plan(master.prepare(build_assembly(spec), options))
 
 
 def _same_folder(a: Path, b: Path) -> bool:
