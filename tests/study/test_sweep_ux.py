@@ -116,3 +116,23 @@ def test_without_bokeh_no_dashboard_is_started_nor_linked(tiny, tmp_path):
     assert "dashboard:" not in run.stderr and "http" not in run.stderr
     assert 'no dashboard (it needs bokeh: pip install "quadfmu[dashboard]")' in run.stderr
     assert Path(tmp_path / "out" / "report.md").is_file()
+
+
+def test_a_study_names_a_packaged_assembly(tiny, tmp_path, capsys):
+    study = tmp_path / "named.toml"
+    text = tiny.read_text()
+    start = text.index("assembly = ")
+    line = text[start:text.index("\n", start)]
+    study.write_text(text.replace(line, 'assembly = "paper"'))
+    out = tmp_path / "out"
+    assert main(["sweep", str(study), "--runs", "1", "--t-end", "0.1", "--workers", "1",
+                 "--out", str(out)]) == 0
+    from orchestrator import resources
+
+    stored = (out / "study.toml").read_text()
+    assert str(resources.data_dir("assemblies") / "paper.toml") in stored
+    study.write_text(text.replace(line, 'assembly = "papr"'))
+    capsys.readouterr()
+    assert main(["sweep", str(study), "--out", str(tmp_path / "x")]) == 2
+    assert "nor a packaged assembly papr.toml or papr.ssp" in capsys.readouterr().err
+

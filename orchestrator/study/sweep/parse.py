@@ -187,6 +187,17 @@ def parse_study(data: Mapping, file: str = "<study>", base_dir: str | Path = "."
     if not isinstance(assembly, str) or not assembly:
         raise StudyError(file, "assembly", assembly, "must be the path of an assembly file")
     path = (Path(base_dir) / assembly).resolve()
+    if not path.is_file() and len(Path(assembly).parts) == 1:  # a packaged one's name
+        from orchestrator.resources import data_dir
+
+        packaged = data_dir("assemblies")
+        names = [assembly] if Path(assembly).suffix else [f"{assembly}.toml", f"{assembly}.ssp"]
+        found = [packaged / n for n in names if (packaged / n).is_file()]
+        if not found:
+            raise StudyError(file, "assembly", assembly,
+                             f"no such file ({path}), nor a packaged assembly "
+                             f"{' or '.join(names)} in {packaged}")
+        path = found[0].resolve()
     if not path.is_file():
         raise StudyError(file, "assembly", assembly, f"no such file ({path})")
     seed = _check_int(data.get("seed", 0), file, "seed", 0, 2**63 - 1)
