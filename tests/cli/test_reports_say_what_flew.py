@@ -209,3 +209,26 @@ def test_a_pid_run_is_tabled_against_the_papers_pid_row(fmu_dir, tmp_path):
     assert "| RMS error | this run [m] | paper, PID (Table 2) [m] |" in text
     assert f"| e_x | {m['rms_ex']:.5f} | 0.03522 |" in text
     assert "0.02491" not in text  # not the proposed row
+
+
+def test_sweep_box_plots_and_tables_carry_units(tmp_path, monkeypatch):
+    """The sweep's box plots: the metric's unit on the axis, angles in degrees (runs.csv
+    keeps radians)."""
+    from orchestrator.study.sweep import report as sweep_report
+
+    rows = [{"variant": v, "draw": d, "status": "ok", "max_abs_ephi_after_2s": 0.01 * (d + 1),
+             "rms_ex": 0.02} for v in ("a", "b") for d in range(3)]
+    seen = {}
+
+    def keep(fig, path, dpi=100):
+        ax = fig.axes[0]
+        seen[Path(path).name] = (ax.get_ylabel(), [line.get_ydata() for line in ax.lines])
+
+    monkeypatch.setattr(sweep_report, "save_figure", keep)
+    sweep_report._boxplot(rows, ["a", "b"], "max_abs_ephi_after_2s", tmp_path / "phi.png")
+    sweep_report._boxplot(rows, ["a", "b"], "rms_ex", tmp_path / "x.png")
+    label, lines = seen["phi.png"]
+    assert label == "max_abs_ephi_after_2s [deg]"
+    top = max(float(np.max(y)) for y in lines)
+    assert_allclose(top, math.degrees(0.03), rtol=1e-12)  # the largest draw, in degrees
+    assert seen["x.png"][0] == "rms_ex [m]"

@@ -222,10 +222,9 @@ def write_report(plan, rows, out: Path, info: dict) -> list[str]:
         lines += [f"**Incomplete**: {info['lost']} runs were lost ({why or 'not flown'}); "
                   f"the figures below cover what finished. `{info.get('resume', '')}` flies "
                   "the rest.", ""]
-    from orchestrator.study.report import ANGLE_UNITS_NOTE
-
     lines += ["## Percentiles per variant", "",
-              ANGLE_UNITS_NOTE.replace("result.csv and metrics.json", "runs.csv"), "",
+              "Angles and angular rates are in degrees (deg, deg/s) in this report and its "
+              "box plots; runs.csv holds them in radians (rad, rad/s), the FMUs' units.", "",
               "| metric | unit | variant | 5 % | 50 % | 95 % | runs | failed |",
               "|---|---|---|---|---|---|---|---|"]
     for m in metrics:
