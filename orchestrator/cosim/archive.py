@@ -227,6 +227,9 @@ def unpack(archive: zipfile.ZipFile, path: Path, folder: Path, xml_name: str, ki
     root = folder.resolve()
     for info in archive.infolist():
         target = root.joinpath(*PurePosixPath(info.filename).parts)
+        if unsafe_name(info.filename) or not target.resolve().is_relative_to(root):
+            raise ArchiveError(f"{path}: unsafe entry {info.filename!r} in the {kind}: it "
+                               "points outside the archive")  # checked above; never here
         if info.is_dir():
             target.mkdir(parents=True, exist_ok=True)
             continue
