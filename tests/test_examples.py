@@ -61,6 +61,15 @@ def test_swap_controller(tmp_path):
     assert (out / "swap.png").stat().st_size > 10_000
 
 
+def gust_force(t, vx, vy, vz):
+    """The example's gust force (its parameters in examples/wind_gust.py), world x and y."""
+    s = np.clip((t - 2.0) / 2.0, 0.0, 1.0)
+    wind = 0.5 * 4.0 * (1.0 - np.cos(2.0 * np.pi * s))
+    rx, ry, rz = wind * math.cos(0.7854) - vx, wind * math.sin(0.7854) - vy, -vz
+    k = 0.5 * 1.225 * 0.05 * np.sqrt(rx * rx + ry * ry + rz * rz)
+    return k * rx, k * ry
+
+
 def test_wind_gust_fmu_is_built_connected_and_flown(tmp_path):
     out = example("wind_gust", tmp_path, "--t-end", "4.5")
     assert (out / "WindGust.fmu").stat().st_size > 0
@@ -68,19 +77,28 @@ def test_wind_gust_fmu_is_built_connected_and_flown(tmp_path):
     t = rec["time"]
     # row k: the force at t_k from the wind at t_k and the plant's velocity at t_k
     # (examples/wind_gust/quadfmu_example_wind_gust.py; docs/timing.md, Disturbance inputs)
-    s = np.clip((t - 2.0) / 2.0, 0.0, 1.0)
-    wind = 0.5 * 4.0 * (1.0 - np.cos(2.0 * np.pi * s))
-    rx = wind * math.cos(0.7854) - rec["plant.vx"]
-    ry = wind * math.sin(0.7854) - rec["plant.vy"]
-    rz = -rec["plant.vz"]
-    k = 0.5 * 1.225 * 0.05 * np.sqrt(rx * rx + ry * ry + rz * rz)
-    assert_allclose(rec["gust.Fd_x"], k * rx, rtol=1e-12, atol=1e-15)
-    assert_allclose(rec["gust.Fd_y"], k * ry, rtol=1e-12, atol=1e-15)
+    fx, fy = gust_force(t, rec["plant.vx"], rec["plant.vy"], rec["plant.vz"])
+    assert_allclose(rec["gust.Fd_x"], fx, rtol=1e-12, atol=1e-15)
+    assert_allclose(rec["gust.Fd_y"], fy, rtol=1e-12, atol=1e-15)
     assert np.abs(rec["gust.Fd_x"][(t > 2.5) & (t < 3.5)]).min() > 0.05  # the gust blows
     s = summary(out)
     after = s["max_horizontal_error_after_3s_m"]
     assert after["gust"] > 3 * after["calm"], after  # and the plant feels it
     assert (out / "gust.png").stat().st_size > 10_000
+
+
+def test_wind_gust_under_jacobi_reads_the_state_one_step_old(tmp_path):
+    """docs/timing.md, Disturbance inputs: under Jacobi the force of row k is the one for
+    t_k, computed from the velocity at t_{k-1}."""
+    from orchestrator.cosim import master
+
+    out = example("wind_gust", tmp_path, "--t-end", "0.1")
+    rec = master.run(out / "gust.toml", t_end=3.0, ordering="jacobi")
+    t, v = rec["time"], [rec[f"plant.v{a}"] for a in "xyz"]
+    fx, _ = gust_force(t[1:], *(c[:-1] for c in v))
+    assert_allclose(rec["gust.Fd_x"][1:], fx, rtol=1e-12, atol=1e-15)
+    same_row, _ = gust_force(t[1:], *(c[1:] for c in v))
+    assert np.abs(rec["gust.Fd_x"][1:] - same_row).max() > 1e-5  # not the same row's
 
 
 def test_small_sweep_on_dask(tmp_path):

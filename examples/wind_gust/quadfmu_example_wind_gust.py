@@ -24,6 +24,7 @@ Timing (docs/timing.md, Disturbance inputs): the outputs are instant outputs. Af
 given; stepped after the plant (Gauss-Seidel order ``[..., "plant", "trajectory",
 "gust"]``) that is the plant's velocity at t_{k+1}, so the plant holds over [t_k, t_{k+1})
 the force at t_k, and row k of the record shows the force next to the state it came from.
+Under Jacobi the force is still the one for t_k, computed from the velocity at t_{k-1}.
 """
 
 from __future__ import annotations
