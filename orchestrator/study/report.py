@@ -246,7 +246,8 @@ class MetricsPlan:
     @property
     def flown(self) -> str:
         """The controllers that flew, for titles: ``PositionPID (pid) + AttitudeMFISMC ...``."""
-        return " + ".join(c.label for c in self.controllers)
+        return " + ".join(c.label for c in self.controllers) or "no position or attitude " \
+            "controller"
 
 
 @dataclass(frozen=True)
