@@ -11,6 +11,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+# pythonfmu from its installed package, before a test flies an FMU in this process: the
+# first FMU flown would otherwise leave its bundled copy, which has no binaries, in
+# sys.modules, and a later build in the process fails (docs/tools.md, Several FMUs in turn)
+import pythonfmu.builder  # noqa: F401
 from hypothesis import settings
 from hypothesis.configuration import set_hypothesis_home_dir
 

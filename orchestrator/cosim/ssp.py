@@ -6,8 +6,8 @@ connectors, the connections, one inline parameter binding per component, the uni
 connectors, the default experiment) and the FMUs under ``resources/``. What SSP 1.0 has no
 element for is kept in ``org.quadfmu`` annotations: the base step, the ordering and the
 Gauss-Seidel order, the record patterns (system level), and each component's role,
-``every`` and ``feedthrough`` (component level). The archive is deterministic: the same assembly and FMUs give
-the same bytes.
+``every`` and ``feedthrough`` (component level). The archive is deterministic: the same
+assembly and FMUs give the same bytes.
 
 :func:`read_ssp` reads an archive back into an Assembly (extracted once into a cache folder
 keyed by the archive's content hash), and :func:`load_ssp` is what

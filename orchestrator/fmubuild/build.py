@@ -270,9 +270,25 @@ def repack(raw: Path, dest: Path, md: bytes, requires: list[str] | None = None,
     atomic_write(dest, buf.getvalue())  # an interrupted build leaves no partial file
 
 
+def _check_pythonfmu_binaries() -> None:
+    """pythonfmu's builder copies its binaries from beside its own package; refuse a
+    pythonfmu imported from a flown FMU's resources (which has none: docs/tools.md,
+    Several FMUs in turn) instead of building FMUs without binaries."""
+    import pythonfmu
+
+    home = Path(pythonfmu.__file__).parent
+    if not (home / "resources" / "binaries" / "linux64").is_dir():
+        raise RuntimeError(
+            f"pythonfmu in this process was imported from {home}, which has no binaries (an "
+            "FMU flown earlier in this process brought that copy): build in a fresh process, "
+            "or import pythonfmu before the first FMU is loaded")
+
+
 def build_fmu(spec: FmuSpec, out_dir: Path) -> Path:
     """Build one FMU into ``out_dir``; return its path."""
     from pythonfmu.builder import FmuBuilder
+
+    _check_pythonfmu_binaries()
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

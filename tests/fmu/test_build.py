@@ -210,3 +210,29 @@ def test_info_lists_ports_units_and_defaults():
         assert (kind, got_unit) == ("Real", unit), name
         assert_allclose(float(default), getattr(p, name), rtol=1e-12, err_msg=name)
     assert info["Parameters"]["n_substeps"][:3] == ("Integer", "-", str(p.n_substeps))
+
+
+BUILD_AFTER_FLIGHT = r"""
+import sys
+from pathlib import Path
+import fmpy
+fmpy.simulate_fmu(sys.argv[1], stop_time=0.01, output_interval=1e-3)  # brings its pythonfmu
+from orchestrator.fmubuild import build
+try:
+    build.build_fmu(build.FMUS[1], Path(sys.argv[2]))
+except RuntimeError as e:
+    print("REFUSED", e)
+"""
+
+
+def test_a_build_after_a_flight_in_one_process_is_refused_with_the_reason(built_fmus,
+                                                                         tmp_path):
+    """The flown FMU's bundled pythonfmu (no binaries) is in sys.modules: the build says so
+    instead of packing FMUs without binaries (it ended in a KeyError in repack)."""
+    proc = subprocess.run([sys.executable, "-c", BUILD_AFTER_FLIGHT,
+                           str(built_fmus["PositionPID"]), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out
+    assert "REFUSED pythonfmu in this process was imported from" in out, out
+    assert "has no binaries" in out and "build in a fresh process" in out, out
