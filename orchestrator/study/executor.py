@@ -292,6 +292,41 @@ def dashboard_available() -> bool:
     return parts >= DASHBOARD_BOKEH
 
 
+#: Seconds a scheduler may take to answer Dask's handshake once connected, beyond the
+#: connect timeout (distributed waits for it without a limit: a listener that is not a
+#: Dask scheduler would hang the verb).
+HANDSHAKE_S = 10.0
+
+
+def _connect(client_cls, address: str, timeout):
+    """``client_cls(address, timeout=timeout)``, given up on after the connect timeout
+    plus :data:`HANDSHAKE_S` (a TimeoutError naming the address)."""
+    import threading
+
+    from dask.utils import parse_timedelta
+
+    box: dict = {}
+
+    def make():
+        try:
+            box["client"] = client_cls(address, timeout=timeout)
+        except BaseException as exc:  # handed to the caller
+            box["error"] = exc
+
+    limit = float(parse_timedelta(timeout, "s")) + HANDSHAKE_S
+    thread = threading.Thread(target=make, name="quadfmu-connect", daemon=True)
+    thread.start()
+    thread.join(limit)
+    if thread.is_alive():
+        raise TimeoutError(f"something accepts connections there, but no Dask scheduler "
+                           f"answered within {limit:g} s (the connect timeout, "
+                           f"distributed.comm.timeouts.connect, plus {HANDSHAKE_S:g} s); is "
+                           "it a Dask scheduler's address?")
+    if "error" in box:
+        raise box["error"]
+    return box["client"]
+
+
 class Executor:
     """A LocalCluster, a scheduler's client, or this process (see the module docstring).
 
@@ -357,7 +392,7 @@ class Executor:
 
                 try:  # Dask's own connect timeout (30 s unless configured)
                     timeout = dask.config.get("distributed.comm.timeouts.connect")
-                    self.client = Client(o.scheduler, timeout=timeout)
+                    self.client = _connect(Client, o.scheduler, timeout)
                 except OSError as e:  # distributed's connection timeouts are OSErrors
                     raise ConnectionError(f"cannot connect to the Dask scheduler at "
                                           f"{o.scheduler}: {e}") from e

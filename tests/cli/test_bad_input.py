@@ -251,8 +251,9 @@ def test_executor_flags_are_checked_before_any_work(tmp_path, capsys, no_run, ar
 def test_a_listener_that_is_not_a_scheduler_is_named(tmp_path):
     """Something accepts connections at the address but never speaks Dask (the quick
     check before any work, a TCP connection, passes): after Dask's connect timeout (set
-    to 3 s here through Dask's own configuration; 30 s by default) the verb says it
-    cannot connect to the scheduler (it used to read as a failed write), exit 1."""
+    to 3 s here through Dask's own configuration; 30 s by default) and 10 s for Dask's
+    handshake, the verb says it cannot connect to the scheduler (distributed alone waited
+    for the handshake for ever), exit 1."""
     import os
     import socket
 
@@ -272,4 +273,4 @@ def test_a_listener_that_is_not_a_scheduler_is_named(tmp_path):
     assert "Traceback" not in proc.stderr
     assert f"quadfmu: compare: cannot connect to the Dask scheduler at tcp://127.0.0.1:{port}" \
         in proc.stderr
-    assert "after 3 s" in proc.stderr
+    assert "no Dask scheduler answered within 13 s" in proc.stderr
