@@ -594,3 +594,19 @@ def test_a_study_whose_scheduler_dies_exits_3_keeping_every_finished_row(
     assert [r["run_id"] for r in full] == [f"d{d:06d}-{v}" for d in range(8)
                                            for v in ("asmc", "pid")]
     assert same([r for r in full if r["run_id"] in {k["run_id"] for k in kept}], kept)
+
+
+def test_a_cache_that_cannot_be_written_ends_the_study_before_anything_is_written(
+        tmp_path, monkeypatch):
+    """The FMU cache's folder is a file: the study ends at its set-up with exit 1 naming
+    the path (not a study of failed runs that exits 0), and nothing is written."""
+    blocker = tmp_path / "not-a-folder"
+    blocker.write_text("x")
+    study = tmp_path / "tiny.toml"
+    study.write_text(TINY)
+    out = tmp_path / "out"
+    monkeypatch.setenv("QUADFMU_FMU_CACHE", str(blocker / "cache"))
+    proc = sweep(study, "--out", out, "--workers", "1", "--runs", "1")
+    assert proc.returncode == 1, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr and str(blocker) in proc.stderr
+    assert not (out / "study.toml").exists() and not (out / "runs.csv").exists()
