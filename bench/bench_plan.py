@@ -1,5 +1,5 @@
-"""How long planning a large study takes, and how much memory (docs/sweep.md, Planning a
-large study).
+"""How long planning a large study takes, and how much memory (docs/sweep.md: its
+paragraph "Planning a large study").
 
 Plans a study of ``--variants`` variants (PID position controllers with distinct gains)
 and ``--draws`` draws on the paper's assembly: the check of every variant against its

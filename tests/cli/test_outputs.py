@@ -1,7 +1,8 @@
 """Issue 21 through the CLI: output files never written through a link, one writer per
 output folder, column names quoted, a full disk named with the file and the real time,
 archives refused before the run (a 300 MB modelDescription, wrong encodings, missing
-binaries, zip-slip) with no result.csv left. docs/cosim.md, Output files and Archive limits.
+binaries, zip-slip) with no result.csv left (docs/cosim.md, Output files; docs/cosim.md,
+Archive limits).
 """
 
 from __future__ import annotations
