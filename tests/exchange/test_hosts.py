@@ -216,31 +216,31 @@ def test_c_host_plant_then_pid_in_one_process(c_host, unzipped, built_fmus, fmpy
         np.testing.assert_array_equal(read_host_csv(tmp_path / f"{k}_{n}.csv"), fmpy_records[n])
 
 
+def threads_at_once(c_host, unzipped, built_fmus, tmp_path, names, runs):
+    """``runs`` fresh host processes, each instantiating ``names`` from one thread each at
+    the same moment; the outputs of the processes that failed."""
+    def one(k):
+        jobs = [job(n, unzipped[n], built_fmus[n], tmp_path / f"{n}_{k}.csv", t_end=0.01)
+                for n in names]
+        return run_host(c_host, "--threads", *jobs)
+
+    with ThreadPoolExecutor(2) as pool:
+        procs = list(pool.map(one, range(runs)))
+    return [p.stdout + p.stderr for p in procs if p.returncode != 0]
+
+
 def test_c_host_two_fmus_instantiated_from_two_threads_at_once(c_host, unzipped, built_fmus,
                                                                 tmp_path):
     """Both threads call fmi2Instantiate at the same moment in a process with no Python yet
     (a race to start it), 20 times, each in a fresh process."""
-    def one(k):
-        jobs = [job(n, unzipped[n], built_fmus[n], tmp_path / f"{n}_{k}.csv", t_end=0.01)
-                for n in ("QuadrotorPlant", "PositionASMC")]
-        return run_host(c_host, "--threads", *jobs)
-
-    with ThreadPoolExecutor(2) as pool:
-        procs = list(pool.map(one, range(20)))
-    failed = [p.stdout + p.stderr for p in procs if p.returncode != 0]
+    failed = threads_at_once(c_host, unzipped, built_fmus, tmp_path,
+                             ("QuadrotorPlant", "PositionASMC"), 20)
     assert not failed, f"{len(failed)} of 20 failed; first: {failed[0] if failed else ''}"
 
 
 def test_c_host_all_eight_fmus_from_eight_threads_at_once(c_host, unzipped, built_fmus,
                                                          tmp_path):
-    def one(k):
-        jobs = [job(n, unzipped[n], built_fmus[n], tmp_path / f"{n}_{k}.csv", t_end=0.01)
-                for n in sorted(built_fmus)]
-        return run_host(c_host, "--threads", *jobs)
-
-    with ThreadPoolExecutor(2) as pool:
-        procs = list(pool.map(one, range(6)))
-    failed = [p.stdout + p.stderr for p in procs if p.returncode != 0]
+    failed = threads_at_once(c_host, unzipped, built_fmus, tmp_path, sorted(built_fmus), 6)
     assert not failed, f"{len(failed)} of 6 failed; first: {failed[0] if failed else ''}"
 
 
