@@ -37,18 +37,6 @@ def home_of(module) -> str | None:
     return os.path.dirname(os.path.dirname(os.path.abspath(f)))
 
 
-def loaded_homes() -> set[str]:
-    """The folders the bundled packages now in ``sys.modules`` were imported from."""
-    homes = set()
-    for name in PACKAGES:
-        mod = sys.modules.get(name)
-        if mod is not None:
-            home = home_of(mod)
-            if home:
-                homes.add(home)
-    return homes
-
-
 def adopt(script: str | None = None, importing: bool = True) -> list[str]:
     """Drop the bundled packages from ``sys.modules`` whose folders are gone.
 
