@@ -131,5 +131,5 @@ def test_ecos_runs_the_paper_ssp_multithreaded(ecos, built_fmus, tmp_path):
         np.testing.assert_allclose(theirs, ours[f"plant.{s}"], atol=ATOL, rtol=RTOL,
                                    err_msg=f"plant.{s}")
         worst = max(worst, float(np.max(np.abs(theirs - ours[f"plant.{s}"]))))
-    # README and docs/hosts.md: "at most 5.0e-7", the rounding of Ecos's 6 decimals
+    # docs/hosts.md: "at most 5.0e-7", the rounding of Ecos's 6 decimals
     assert worst <= 5.0e-7 + 1e-12, worst
