@@ -93,7 +93,7 @@ def _prepare_simulation(args):
     sets = parse_sets(args.set)
     if sets:
         a = a.with_parameters(sets, origin="--set")
-    options = master.RunOptions(t_end=args.t_end, dt=args.dt,
+    options = master.RunOptions(t_end=args.t_end, step=args.dt,
                                 ordering=args.ordering, fmu_dir=args.fmu_dir)
     checked = master.prepare(a, options)
     return checked, report.metrics_plan(checked)

@@ -58,6 +58,7 @@ import shutil
 import signal
 import sys
 import threading
+import warnings
 from collections.abc import Callable, Mapping, Sequence
 from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
@@ -287,16 +288,17 @@ class SimulationError(RuntimeError):
         self.reason = reason
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class RunOptions:
-    """Overrides applied to an assembly before a run (None: keep the assembly's).
+    """One run request: overrides applied to an assembly before a run (None: keep the
+    assembly's).
 
     Attributes
     ----------
     params : Mapping[str, object] or None
         ``{"component.parameter": value}``.
-    t_end, dt : float or None
-        End time and base step h.
+    t_end, step : float or None
+        End time and base communication step h, s.
     ordering : str or None
         ``"gauss-seidel"`` or ``"jacobi"``.
     fmu_dir : str or PathLike or None
@@ -305,15 +307,51 @@ class RunOptions:
         Record patterns (``"plant.*"``, ``"position.T"``).
     progress : bool
         Show a tqdm bar on stderr.
+
+    ``dt=`` is accepted as a deprecated alias of ``step=`` (DeprecationWarning), and so is
+    the attribute ``.dt``.
     """
 
-    params: Mapping[str, object] | None = None
-    t_end: float | None = None
-    dt: float | None = None
-    ordering: str | None = None
-    fmu_dir: str | os.PathLike | None = None
-    record: Sequence[str] | None = None
-    progress: bool = False
+    params: Mapping[str, object] | None
+    t_end: float | None
+    step: float | None
+    ordering: str | None
+    fmu_dir: str | os.PathLike | None
+    record: Sequence[str] | None
+    progress: bool
+
+    def __init__(self, params: Mapping[str, object] | None = None, t_end: float | None = None,
+                 step: float | None = None, ordering: str | None = None,
+                 fmu_dir: str | os.PathLike | None = None, record: Sequence[str] | None = None,
+                 progress: bool = False, *, dt: float | None = None) -> None:
+        step = step_alias(step, dt, "RunOptions")
+        for name, value in (("params", params), ("t_end", t_end), ("step", step),
+                            ("ordering", ordering), ("fmu_dir", fmu_dir), ("record", record),
+                            ("progress", progress)):
+            object.__setattr__(self, name, value)
+
+    @property
+    def dt(self) -> float | None:
+        """Deprecated alias of :attr:`step`."""
+        warnings.warn("RunOptions.dt is deprecated: use RunOptions.step", DeprecationWarning,
+                      stacklevel=2)
+        return self.step
+
+
+def step_alias(step: float | None, dt: float | None, where: str) -> float | None:
+    """``step``, or the deprecated ``dt`` given instead (a DeprecationWarning names ``where``).
+
+    Raises
+    ------
+    TypeError
+        When both are given with different values.
+    """
+    if dt is None:
+        return step
+    warnings.warn(f"{where}(dt=...) is deprecated: use step=", DeprecationWarning, stacklevel=3)
+    if step is not None and step != dt:
+        raise TypeError(f"{where}: step={step!r} and its deprecated alias dt={dt!r} differ")
+    return dt
 
 
 def prepare(assembly: Assembly | str | os.PathLike, options: RunOptions) -> CheckedAssembly:
@@ -337,9 +375,9 @@ def prepare(assembly: Assembly | str | os.PathLike, options: RunOptions) -> Chec
         assembly = assembly.with_fmu_dir(options.fmu_dir)
     if options.params:
         assembly = assembly.with_parameters(options.params)
-    if options.t_end is not None or options.dt is not None or options.ordering is not None:
+    if options.t_end is not None or options.step is not None or options.ordering is not None:
         assembly = assembly.with_experiment(
-            t_end=options.t_end, step=options.dt, ordering=options.ordering
+            t_end=options.t_end, step=options.step, ordering=options.ordering
         )
     if options.record is not None:
         assembly = assembly.with_record(options.record)
@@ -357,11 +395,13 @@ def run(
     assembly: Assembly | str | os.PathLike,
     params: Mapping[str, object] | None = None,
     t_end: float | None = None,
-    dt: float | None = None,
+    step: float | None = None,
     ordering: str | None = None,
     fmu_dir: str | os.PathLike | None = None,
     record: Sequence[str] | None = None,
     progress: bool = False,
+    *,
+    dt: float | None = None,
 ) -> np.ndarray:
     """Run an assembly and return its record.
 
@@ -371,8 +411,8 @@ def run(
         An assembly, or the path of an assembly file.
     params : Mapping[str, object], optional
         Parameter overrides, ``{"plant.m": 1.2}``.
-    t_end, dt : float, optional
-        End time and base communication step h.
+    t_end, step : float, optional
+        End time and base communication step h, s.
     ordering : {"gauss-seidel", "jacobi"}, optional
     fmu_dir : str or PathLike, optional
         Folder of the FMU files.
@@ -395,8 +435,11 @@ def run(
     Interrupted
         When :data:`PROCESS_STOP` stopped the run (``.result``: the rows recorded): a
         record that ends early is never returned as if it were whole.
+
+    ``dt=`` is a deprecated alias of ``step=`` (DeprecationWarning).
     """
-    options = RunOptions(params, t_end, dt, ordering, fmu_dir, record, progress)
+    step = step_alias(step, dt, "run")
+    options = RunOptions(params, t_end, step, ordering, fmu_dir, record, progress)
     return simulate(prepare(assembly, options), progress=progress)
 
 

@@ -176,7 +176,7 @@ def fly(f: Flight, progress: bool = False):
     from orchestrator.cosim import master
 
     return master.run(build_assembly(f), params=dict(f.params) or None, t_end=f.t_end,
-                      dt=f.dt, ordering=f.ordering, record=f.record, progress=progress)
+                      step=f.dt, ordering=f.ordering, record=f.record, progress=progress)
 
 
 def log(msg: str) -> None:
