@@ -401,6 +401,7 @@ def run(
     record: Sequence[str] | None = None,
     progress: bool = False,
     *,
+    stop: StopFlag | None = None,
     dt: float | None = None,
 ) -> np.ndarray:
     """Run an assembly and return its record.
@@ -420,6 +421,9 @@ def run(
         Record patterns, replacing the assembly's.
     progress : bool
         Show a tqdm progress bar on stderr (updated every 1000 steps).
+    stop : StopFlag, optional
+        Read once per step (see :func:`execute`); a stopped run raises
+        :class:`Interrupted`.
 
     Returns
     -------
@@ -440,7 +444,7 @@ def run(
     """
     step = step_alias(step, dt, "run")
     options = RunOptions(params, t_end, step, ordering, fmu_dir, record, progress)
-    return simulate(prepare(assembly, options), progress=progress)
+    return simulate(prepare(assembly, options), progress=progress, stop=stop)
 
 
 def record_dtype(checked: CheckedAssembly, string_width: int = 1) -> np.dtype:
@@ -813,10 +817,11 @@ class _Where:
         self.k = 0
 
 
-def simulate(checked: CheckedAssembly, progress: bool = False) -> np.ndarray:
+def simulate(checked: CheckedAssembly, progress: bool = False,
+             stop: StopFlag | None = None) -> np.ndarray:
     """Run a checked assembly and return its whole record (see :func:`execute`); raises
-    :class:`Interrupted` when :data:`PROCESS_STOP` stopped it."""
-    outcome = execute(checked, progress)
+    :class:`Interrupted` when ``stop`` stopped it."""
+    outcome = execute(checked, progress, stop=stop)
     if outcome.interrupted:
         raise Interrupted(outcome.interrupted, outcome.ended_at, outcome.record)
     return outcome.record
