@@ -1,0 +1,15 @@
+"""The system room: what an assembly is, how it is read, checked and written.
+
+It knows FMUs only through their model descriptions (nothing here instantiates or steps
+one), and nothing of quadrotors. The arrows run down this list; none runs back.
+
+- :mod:`.errors`: :class:`~.errors.AssemblyError` and the closest-name suggestion.
+- :mod:`.lookup`: where a component's FMU file is found, and which build it comes from.
+- :mod:`.model`: ``Assembly``, ``Component``, ``Connection``, ``Link``, ``Experiment``, the
+  ``with_*`` variants and the checks of their fields.
+- :mod:`.graph`: direct feedthrough between components: algebraic loops, propagation order.
+- :mod:`.start_values`: start values against the FMU (settable, typed, in range, arrays).
+- :mod:`.checks`: ``check_assembly`` -> ``CheckedAssembly``, what the master runs; the time
+  grid.
+- :mod:`.toml_reader` / :mod:`.toml_writer`: the TOML assembly format, read and written.
+"""
