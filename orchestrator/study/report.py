@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_save_figure, atomic_write, atomic_write_json
+from orchestrator.fmubuild.catalogue import BASELINES, by_key, of_role, table2_row
 from orchestrator.study import metrics as mt
 
 # The paper's Table 2 (RMS over 0-100 s, m)
@@ -19,16 +20,12 @@ PAPER_TABLE2 = {
     "smc": {"rms_ex": 0.03095, "rms_ey": 0.02819, "rms_ez": 0.07410},
 }
 #: How report.md names each row of Table 2.
-PAPER_ROW_TITLES = {"proposed": "proposed", "pid": "PID", "bs": "BS", "smc": "SMC"}
+PAPER_ROW_TITLES = {"proposed": "proposed", **{k: by_key("position", k).title for k in BASELINES}}
 #: The row of Table 2 that a (position FMU, attitude FMU) pair flew: the paper flies every
 #: position controller with the MFISMC attitude loop (docs/experiments.md, Comparison); no
 #: other pair has a row.
-PAPER_ROW_OF = {
-    ("PositionASMC", "AttitudeMFISMC"): "proposed",
-    ("PositionPID", "AttitudeMFISMC"): "pid",
-    ("PositionBS", "AttitudeMFISMC"): "bs",
-    ("PositionSMC", "AttitudeMFISMC"): "smc",
-}
+PAPER_ROW_OF = {(p.name, a.name): row for p in of_role("position") for a in of_role("attitude")
+                if (row := table2_row(p.name, a.name)) is not None}
 #: The paper's scenario, which Table 2 is over: 0 <= t <= 100 s (docs/experiments.md,
 #: The paper's Table 2); the trajectory and the plant at their defaults (the circle, the
 #: paper's initial state and d1, noise off), nothing on the disturbance inputs,

@@ -51,11 +51,10 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.variables import Integer, Real
 
 from . import bundle
+from .errors import StepError
 from .ports import expand
 
-
-class StepError(Exception):
-    """A law's step failed for a reason the FMU reports as an FMI error."""
+__all__ = ["Law", "LawFactory", "QuadSlave", "StepError"]  # StepError: fmu_base.errors
 
 
 @runtime_checkable

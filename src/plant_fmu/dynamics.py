@@ -36,8 +36,8 @@ from math import cos, exp, sin, sqrt
 
 import numpy as np
 
+from fmu_base.errors import StepError
 from fmu_base.params import Parameters, check_positive, invalid
-from fmu_base.slave import StepError
 
 #: Internal RK4 step bound used when ``n_substeps = 0`` (auto).
 MAX_INTERNAL_STEP = 1e-3

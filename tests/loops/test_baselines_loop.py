@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from numpy.testing import assert_allclose
 
+from orchestrator.fmubuild.catalogue import BASELINES
 from orchestrator.study import metrics
 from orchestrator.study.common import PAPER_ASSEMBLY, POSITION_FMUS, Flight, fly
 
-BASELINES = ("pid", "bs", "smc")
 START = np.array([0.45, 0.05, 0.45])  # the plant's default (paper) initial position
 TARGET = START + np.array([0.6, -0.48, 0.64])  # 1 m away
 HOVER = {"trajectory.shape": 3, "trajectory.cx": TARGET[0], "trajectory.cy": TARGET[1],

@@ -14,6 +14,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from orchestrator.fmubuild.catalogue import BASELINES, PROPOSED
 from orchestrator.study.common import Flight, fly
 from orchestrator.study.compare.options import (
     ANGLES,
@@ -222,5 +223,5 @@ def jobs_for(options: CompareOptions) -> list[Job]:
     if options.noise:
         noise = {"plant.noise_std": options.noise_std}
         jobs += [mk("asmc-paper", "noise", a, 0, noise) for a in ("mfismc", "pid")]
-    jobs += [mk(k, "table", "mfismc") for k in ("pid", "bs", "smc")]
+    jobs += [mk(k, "table", PROPOSED[1]) for k in BASELINES]
     return jobs

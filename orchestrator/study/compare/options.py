@@ -11,6 +11,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field
 
+from orchestrator.fmubuild.catalogue import BASELINES, by_key
 from orchestrator.study.common import PAPER_ASSEMBLY, PAPER_NOISE_STD, Flight
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.verbs import option
@@ -41,13 +42,10 @@ CONTROLLERS = {
     "asmc-active": ("ASMC, preset active", "asmc", {"preset": 1}),
     "asmc-active-noadapt": ("ASMC, preset active, adapt = 0", "asmc",
                             {"preset": 1, "adapt": 0}),
-    "pid": ("PID", "pid", {}),
-    "bs": ("BS", "bs", {}),
-    "smc": ("SMC", "smc", {}),
+    **{k: (by_key("position", k).title, k, {}) for k in BASELINES},  # the catalogue's
 }
 #: the paper's Table 2 column of each of our rows (orchestrator.study.report.PAPER_TABLE2)
-PAPER_KEY = {"asmc-paper": "proposed", "asmc-active": "proposed", "pid": "pid", "bs": "bs",
-             "smc": "smc"}
+PAPER_KEY = {"asmc-paper": "proposed", "asmc-active": "proposed", **{k: k for k in BASELINES}}
 
 
 

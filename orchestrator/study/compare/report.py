@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write
+from orchestrator.fmubuild.catalogue import BASELINES, by_key
 from orchestrator.study.compare.options import (
     AXES,
     CONTROLLERS,
@@ -159,7 +160,7 @@ def write_table(rows: Sequence[Mapping], path_csv, path_md, columns: Sequence[st
 def gains_note(g: Mapping) -> str:
     """A paragraph naming the baseline gains flown and how they were obtained."""
     parts = []
-    for law in ("pid", "bs", "smc"):
+    for law in BASELINES:
         t = g["tuning"].get(law, {})
         how = t.get("choice", "not tuned")
         if how.startswith("placeholders kept"):
@@ -177,8 +178,7 @@ def gains_note(g: Mapping) -> str:
 
 
 #: our Table 2 rows that the paper's ranking names
-RANKED = {"asmc-paper": "proposed", "pid": "PID", "bs": "BS", "smc": "SMC"}
-BASELINES = ("pid", "bs", "smc")
+RANKED = {"asmc-paper": "proposed", **{k: by_key("position", k).title for k in BASELINES}}
 
 
 def ranking_notes(rows: Sequence[Mapping], scenario: str, gains: Mapping | None = None

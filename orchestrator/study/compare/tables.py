@@ -97,13 +97,13 @@ def baseline_gains_flown(options: CompareOptions) -> dict:
     from fmpy import read_model_description
 
     from orchestrator.cosim.assembly import load_assembly
-    from orchestrator.fmubuild.catalogue import POSITION_FMUS
+    from orchestrator.fmubuild.catalogue import BASELINES, POSITION_FMUS
     from orchestrator.study.tune_baselines.options import GAINS_FILE, PLACEHOLDERS
 
     folder = Path(load_assembly(options.assembly, fmu_dir=options.fmu_dir, check=False).fmu_dir)
     doc = json.loads(Path(GAINS_FILE).read_text(encoding="utf-8"))
     flown = {}
-    for law in ("pid", "bs", "smc"):
+    for law in BASELINES:
         md = read_model_description(str(folder / POSITION_FMUS[law]), validate=False)
         starts = {v.name: float(v.start) for v in md.modelVariables
                   if v.causality == "parameter" and v.name in PLACEHOLDERS[law]}

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write
-from orchestrator.fmubuild.catalogue import FMUS
+from orchestrator.fmubuild.catalogue import FMUS, regress_runs
 from orchestrator.resources import checkout, data_dir
 from orchestrator.study.regress.worker import read_csv, write_csv
 
@@ -33,8 +33,7 @@ STRIDE = 5  # CSV rows every STRIDE*H
 RTOL, ATOL = 1e-9, 1e-12
 
 #: closed-loop runs that record the inputs: name -> (position, attitude) controller keys
-RUNS = {"paper": ("asmc", "mfismc"), "pid": ("pid", "pid"), "bs": ("bs", "mfismc"),
-        "smc": ("smc", "mfismc")}
+RUNS = regress_runs()  # the catalogue's (paper, pid, bs, smc)
 #: parameters of every closed-loop run (and of the plant's run alone)
 RUN_PARAMS = {"plant.noise_std": 1e-3, "plant.noise_std_rate": 2e-3, "plant.seed": 11}
 

@@ -38,6 +38,9 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, field
 
+from orchestrator.fmubuild.catalogue import ATTITUDE_KEYS, POSITION_KEYS
+from orchestrator.fmubuild.catalogue import TABLE2_KEYS as TABLE2_KEYS  # the rows of Table 2
+
 __all__ = [
     "DISTRIBUTIONS",
     "METRICS",
@@ -68,9 +71,8 @@ DISTRIBUTIONS = {
 }
 #: How a sample becomes the parameter's value: itself, nominal*sample, nominal+sample.
 MODES = ("absolute", "factor", "offset")
-POSITIONS = ("asmc", "pid", "bs", "smc")
-ATTITUDES = ("mfismc", "pid")
-TABLE2_KEYS = ("proposed", "pid", "bs", "smc")
+POSITIONS = POSITION_KEYS  # the catalogue's keys (orchestrator.fmubuild.catalogue)
+ATTITUDES = ATTITUDE_KEYS
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,39}")
 _PARAM = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+(,[0-9]+)*\])?")
 _TOP = ("name", "description", "assembly", "seed", "draws", "t_end", "metrics", "set",

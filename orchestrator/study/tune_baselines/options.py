@@ -11,13 +11,15 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from orchestrator.fmubuild.catalogue import BASELINES
 from orchestrator.resources import controller_data
 from orchestrator.study.executor import ExecutorOptions
 from orchestrator.study.verbs import option
 
 #: the committed gains file (read by the baseline laws)
 GAINS_FILE = controller_data("baseline_gains.json")
-LAWS = ("pid", "bs", "smc")
+#: the baselines tuned, the catalogue's (orchestrator.fmubuild.catalogue.BASELINES)
+LAWS = BASELINES
 #: unit of the penalties (module docstring), far above any flown J
 PENALTY = 10.0
 

@@ -38,8 +38,8 @@ import math
 from dataclasses import dataclass
 from operator import itemgetter
 
+from fmu_base.errors import StepError
 from fmu_base.params import check_flag, check_positive, invalid, params_from
-from fmu_base.slave import StepError
 
 from .common import (
     POS_V,

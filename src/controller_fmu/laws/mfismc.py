@@ -31,8 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmu_base.errors import StepError
 from fmu_base.params import Parameters, check_positive, invalid, params_from
-from fmu_base.slave import StepError
 
 from .common import (
     ATT_DDPSI,
