@@ -1,98 +1,257 @@
-"""Benchmark the master's hot loop against a naive loop on fmpy's wrappers.
+"""Benchmark the master's hot loop against the raw FMI calls, in one tree or two side by side.
 
-Builds the master's three test FMUs (``tests/cosim/fmu_src``) into a temporary
-folder and runs the same 3-FMU Gauss-Seidel assembly (source -> gain -> latch, with the
-latch fed back into the gain; every output recorded) for ``--steps`` steps with:
+The master's three test FMUs (``tests/cosim/fmu_src``) fly the same 3-FMU Gauss-Seidel
+assembly (source -> gain -> latch, the latch fed back into the gain, every Real output
+recorded), written as a TOML file, for ``--steps`` steps with:
 
-* ``master``: :func:`orchestrator.cosim.master.run` (preallocated ctypes arrays, raw
-  ``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal``, preindexed numpy gathers);
+* ``master``: ``orchestrator.cosim.master.run(path, t_end=...)`` (``from orchestrator
+  import master``, the API every checkout has);
 * ``naive``: a loop on fmpy's ``FMU2Slave.setReal``/``doStep``/``getReal`` wrappers, a
-  dict of values and a list of rows;
-* ``floor``: the raw FMI calls alone on preallocated arrays (no exchange, no record):
-  what the FMUs themselves cost, so ``master - floor`` is the master's own overhead.
-
-The variants are interleaved over ``--repeat`` repetitions; medians are printed.
+  dict of values and a list of rows (one tree only);
+* ``floor``: the raw FMI calls alone on preallocated ctypes arrays (1 set, 1 step, 1 get
+  per FMU per step; no exchange, no record): what the FMUs themselves cost, so
+  ``master - floor`` is the master's own cost per step above the raw FMI calls.
 
 Usage::
 
-    python bench/bench_master.py [--steps 20000] [--repeat 5]
+    python bench/bench_master.py [--steps 20000] [--repeat 5] [--pairs 3]
+    python bench/bench_master.py OLD_CHECKOUT [NEW_CHECKOUT] [--steps 20000] [--repeat 5]
+
+Without a checkout it measures this tree (master, naive, floor). With ``OLD`` (and
+``NEW``, by default the checkout this script lives in) it measures master and floor in
+both and prints, per tree, the master, the floor and the master's overhead (master -
+floor) per FMU-step, and the ratios new/old of the overheads and of the master.
+
+How it measures:
+
+* Every measurement runs in a fresh process started with the tree's own ``orchestrator``
+  and ``src`` first on ``PYTHONPATH`` (``TREE:TREE/src``), as ``bench/bench_trees.py``
+  does; the process refuses to measure when ``orchestrator`` is imported from elsewhere
+  (the editable install of another checkout). The code that runs there is this file's,
+  the same for both trees; it uses only ``master.run`` on a TOML path and fmpy, so it
+  does not depend on where a checkout keeps its modules.
+* Each variant is timed from instantiation to ``freeInstance`` for ``--steps`` steps and
+  for 1 step; the per-step cost is the difference divided by ``steps - 1``, so loading,
+  checking, instantiation and initialisation cancel while everything the master does per
+  step (the exchange, the record rows, their post-processing) is counted.
+* A process warms up (imports, extraction, page cache; 200 steps of each variant), then
+  takes ``--pairs`` samples of each variant, alternating their order; the processes of
+  the two trees alternate ``--repeat`` times, so drift of the machine hits both alike.
+  Figures are the medians of the ``repeat * pairs`` samples of a tree; the overhead is
+  the median of the per-sample differences master - floor (the two taken back to back).
+* Times are process CPU time (``time.process_time``) by default: the loop is
+  single-threaded and CPU-bound, and on a shared machine CPU time does not count the time
+  the process waited for a core; ``--clock wall`` uses ``time.perf_counter``.
+
+The FMUs are built once, by the NEW tree's ``tests/cosim/fmu_src/qf_test_build.py`` (the
+output names it), and both trees fly the same files. The build is pythonfmu's packing of
+those three scripts plus a rewrite of their ``modelDescription.xml``; it holds none of the
+master's code, so one set of files keeps the FMUs out of the comparison: a difference is
+the master's. The overhead is a small difference of two large figures (about 0.5 of
+8 us per FMU-step here): its ratio is noisy on a busy machine; look at the floors (the
+same FMUs, the same code: they should agree) to judge the noise, and raise ``--repeat``.
 """
 
 from __future__ import annotations
 
 import argparse
 import ctypes
+import json
+import os
+import shutil
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "tests" / "cosim" / "fmu_src"))
-
-import qf_test_build  # noqa: E402
-from fmpy import extract, read_model_description  # noqa: E402
-from fmpy.fmi2 import FMU2Slave  # noqa: E402
-
-from orchestrator.cosim.assembly import (  # noqa: E402
-    Assembly,
-    Component,
-    Connection,
-    Experiment,
-    check_assembly,
-)
-from orchestrator.cosim.fmu import fmu_info  # noqa: E402
-from orchestrator.cosim.master import simulate  # noqa: E402
-
 H = 1e-3
 ORDER = ("gain", "latch", "source")
+FILES = {"source": "QfTestSource.fmu", "gain": "QfTestGain.fmu", "latch": "QfTestLatch.fmu"}
+PARAMS = {"gain": {"k": 0.5}}
 LINKS = (("source", "y", "gain", "u"), ("gain", "y", "latch", "a"), ("latch", "xa", "gain", "v"))
+WARM_STEPS = 200
+CLOCKS = {"cpu": time.process_time, "wall": time.perf_counter}
+BUILDER = Path("tests") / "cosim" / "fmu_src" / "qf_test_build.py"
 
 
-def make_assembly(fmus: dict[str, Path], steps: int) -> Assembly:
-    """The benchmark assembly (every Real output recorded, as the naive loop does)."""
-    record = tuple(
-        f"{name}.{var.name}" for name in ("source", "gain", "latch")
-        for var in fmu_info(fmus[name]).variables.values()
-        if var.causality == "output" and var.type == "Real"
-    )
-    return Assembly(
-        name="bench",
-        experiment=Experiment(step=H, t_end=steps * H, ordering="gauss-seidel", order=ORDER),
-        components=(
-            Component("source", fmus["source"].name),
-            Component("gain", fmus["gain"].name, parameters={"k": 0.5}),
-            Component("latch", fmus["latch"].name),
-        ),
-        connections=tuple(Connection(s, t, ((o, i),)) for s, o, t, i in LINKS),
-        record=record,
-        fmu_dir=fmus["source"].parent,
-    )
+# ---------------------------------------------------------------- the parent process
+
+def real_outputs(fmu: Path) -> list[str]:
+    """The Real outputs of an FMU, in model-description order."""
+    from fmpy import read_model_description
+
+    md = read_model_description(str(fmu), validate=False)
+    return [v.name for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
 
 
-def run_master(fmus: dict[str, Path], steps: int) -> float:
-    """Seconds for one run of the master (checking excluded, instantiation included)."""
-    checked = check_assembly(make_assembly(fmus, steps))
-    start = time.perf_counter()
-    simulate(checked)
-    return time.perf_counter() - start
+def write_assembly(folder: Path, steps: int) -> Path:
+    """Write the benchmark assembly as ``folder/bench_master.toml`` (the FMUs in ``folder``)."""
+    record = [f"{name}.{out}" for name in ("source", "gain", "latch")
+              for out in real_outputs(folder / FILES[name])]
+    lines = ['name = "bench_master"', 'fmu_dir = "."', "", "[experiment]", "t_start = 0.0",
+             f"t_end = {steps * H!r}", f"step = {H!r}", 'ordering = "gauss-seidel"',
+             "order = [" + ", ".join(f'"{n}"' for n in ORDER) + "]", ""]
+    for name in ("source", "gain", "latch"):
+        lines += [f"[components.{name}]", f'fmu = "{FILES[name]}"', ""]
+        if name in PARAMS:
+            lines += [f"[components.{name}.parameters]"]
+            lines += [f"{var} = {value!r}" for var, value in PARAMS[name].items()] + [""]
+    for src, out, dst, inp in LINKS:
+        lines += ["[[connections]]", f'from = "{src}"', f'to = "{dst}"',
+                  f'signals = ["{out}->{inp}"]', ""]
+    lines += ["[record]", "signals = [" + ", ".join(f'"{r}"' for r in record) + "]", ""]
+    path = folder / "bench_master.toml"
+    path.write_text("\n".join(lines), encoding="utf-8")
+    return path
 
 
-class _Naive:
-    """Instances made with fmpy's FMU2Slave, used through its wrappers."""
+def build_fmus(builder_tree: Path, folder: Path) -> None:
+    """Build the three test FMUs into ``folder`` with ``builder_tree``'s builder."""
+    sys.path.insert(0, str(builder_tree / BUILDER.parent))
+    try:
+        import qf_test_build
+    finally:
+        sys.path.pop(0)
+    built = qf_test_build.build_test_fmus(folder)
+    for name, file in FILES.items():
+        if built[name] != folder / file:
+            raise SystemExit(f"{builder_tree / BUILDER}: built {built[name]}, expected "
+                             f"{folder / file}")
 
-    def __init__(self, fmus: dict[str, Path], params: dict[str, dict[str, float]]):
-        self.slaves, self.mds = {}, {}
+
+def measure(tree: Path, toml: Path, args: argparse.Namespace, variants: tuple[str, ...]
+            ) -> dict[str, list[float]]:
+    """One fresh process on ``tree``: its samples, seconds per step, for each variant."""
+    env = dict(os.environ, PYTHONPATH=f"{tree}{os.pathsep}{tree / 'src'}")
+    cmd = [sys.executable, str(Path(__file__).resolve()), "--worker", str(tree), str(toml),
+           "--steps", str(args.steps), "--pairs", str(args.pairs), "--clock", args.clock,
+           "--variants", ",".join(variants)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=toml.parent,
+                          timeout=1800)
+    if proc.returncode != 0:
+        raise SystemExit(f"{tree}: the measuring process failed (exit {proc.returncode}):\n"
+                         f"{proc.stderr[-3000:]}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def check_tree(label: str, tree: Path) -> Path:
+    """A checkout: it must hold ``orchestrator/cosim/master.py`` (exit 2 otherwise)."""
+    tree = tree.resolve()
+    if not (tree / "orchestrator" / "cosim" / "master.py").is_file():
+        print(f"bench_master: {label} {tree} is not a quadfmu checkout "
+              "(no orchestrator/cosim/master.py)", file=sys.stderr)
+        raise SystemExit(2)
+    return tree
+
+
+def per_fmu_step_us(seconds_per_step: float) -> float:
+    return seconds_per_step / len(ORDER) * 1e6
+
+
+def report_one(tree: Path, samples: dict[str, list[float]], args: argparse.Namespace) -> None:
+    """Today's single-tree output: master, naive, floor, naive/master, the overheads."""
+    med = {name: statistics.median(ts) for name, ts in samples.items()}
+    n = len(samples["master"])
+    print(f"{len(ORDER)} FMUs, {args.steps} steps, {n} samples ({args.repeat} processes x "
+          f"{args.pairs}), medians, {args.clock} time, tree {tree}")
+    for name, value in med.items():
+        spread = ", ".join(f"{t * args.steps:.3f}" for t in samples[name])
+        print(f"  {name:<7} {value * args.steps:8.3f} s   {per_fmu_step_us(value):6.2f} us per "
+              f"FMU-step   [{spread}]")
+    print(f"  naive / master = {med['naive'] / med['master']:.2f}")
+    over = statistics.median(m - f for m, f in zip(samples["master"], samples["floor"],
+                                                   strict=True))
+    naive_over = statistics.median(m - f for m, f in zip(samples["naive"], samples["floor"],
+                                                         strict=True))
+    print(f"  master overhead over the raw FMI calls: {per_fmu_step_us(over):.2f} us per "
+          f"FMU-step (naive: {per_fmu_step_us(naive_over):.2f} us)")
+
+
+def summary(samples: dict[str, list[float]]) -> tuple[float, float, float]:
+    """(master, floor, overhead) medians, seconds per step."""
+    over = [m - f for m, f in zip(samples["master"], samples["floor"], strict=True)]
+    return (statistics.median(samples["master"]), statistics.median(samples["floor"]),
+            statistics.median(over))
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Parse the arguments, build the FMUs once, measure, print."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("old", type=Path, nargs="?", help="the previous checkout (compare)")
+    parser.add_argument("new", type=Path, nargs="?", default=ROOT,
+                        help="the new checkout (default: the one this script lives in)")
+    parser.add_argument("--steps", type=int, default=20000, help="steps per run (>= 2)")
+    parser.add_argument("--repeat", type=int, default=5,
+                        help="measuring processes per tree (>= 1)")
+    parser.add_argument("--pairs", type=int, default=3, help="samples per process (>= 1)")
+    parser.add_argument("--clock", choices=tuple(CLOCKS), default="cpu")
+    parser.add_argument("--worker", nargs=2, metavar=("TREE", "TOML"), help=argparse.SUPPRESS)
+    parser.add_argument("--variants", default="master,floor", help=argparse.SUPPRESS)
+    args = parser.parse_args(argv)
+    for flag, value, low in (("--steps", args.steps, 2), ("--repeat", args.repeat, 1),
+                             ("--pairs", args.pairs, 1)):
+        if value < low:
+            parser.error(f"{flag} {value}: must be at least {low}")
+    if args.worker:
+        worker(Path(args.worker[0]), Path(args.worker[1]), args.steps, args.pairs,
+               CLOCKS[args.clock], tuple(args.variants.split(",")))
+        return
+    new = check_tree("NEW", args.new)
+    old = None if args.old is None else check_tree("OLD", args.old)
+    if not (new / BUILDER).is_file():
+        parser.error(f"NEW {new}: no {BUILDER} to build the test FMUs with")
+    with tempfile.TemporaryDirectory(prefix="quadfmu_bench_") as tmp:
+        folder = Path(tmp)
+        build_fmus(new, folder)
+        toml = write_assembly(folder, args.steps)
+        if old is None:
+            samples: dict[str, list[float]] = {"master": [], "naive": [], "floor": []}
+            for _ in range(args.repeat):
+                for name, ts in measure(new, toml, args, tuple(samples)).items():
+                    samples[name] += ts
+            report_one(new, samples, args)
+            return
+        trees = {"old": old, "new": new}
+        pooled = {label: {"master": [], "floor": []} for label in trees}
+        for _ in range(args.repeat):
+            for label, tree in trees.items():
+                for name, ts in measure(tree, toml, args, ("master", "floor")).items():
+                    pooled[label][name] += ts
+    n = args.repeat * args.pairs
+    print(f"{len(ORDER)} FMUs (source -> gain -> latch, latch fed back), {args.steps} steps, "
+          f"medians of {n} samples ({args.repeat} alternating processes per tree x "
+          f"{args.pairs}), {args.clock} time, us per FMU-step")
+    print(f"  FMUs built once by {new / BUILDER}; both trees fly the same files")
+    figures = {}
+    for label, tree in trees.items():
+        master, floor, over = figures[label] = summary(pooled[label])
+        print(f"  {label} {tree}: master {per_fmu_step_us(master):6.3f}  floor "
+              f"{per_fmu_step_us(floor):6.3f}  overhead (master - floor) "
+              f"{per_fmu_step_us(over):6.3f}")
+    (mo, fo, oo), (mn, fn, on) = figures["old"], figures["new"]
+    print(f"  new/old: overhead {on / oo:.3f}, master {mn / mo:.3f} (floor {fn / fo:.3f})")
+
+
+# ---------------------------------------------------------------- the measuring process
+
+class Slaves:
+    """The three FMUs through fmpy's FMU2Slave (extracted once per process)."""
+
+    def __init__(self, folder: Path):
+        from fmpy import extract, read_model_description
+
+        self.tmp = tempfile.mkdtemp(prefix="quadfmu_bench_floor_")
+        self.mds, self.dirs = {}, {}
         for name in ORDER:
-            path = str(fmus[name])
-            md = read_model_description(path, validate=False)
-            slave = FMU2Slave(
-                guid=md.guid, unzipDirectory=extract(path),
-                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name,
-            )
-            self.slaves[name], self.mds[name] = slave, md
-        self.params = params
+            path = str(folder / FILES[name])
+            self.mds[name] = read_model_description(path, validate=False)
+            self.dirs[name] = extract(path, unzipdir=os.path.join(self.tmp, name))
+
+    def close(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
 
     def vr(self, name: str, var: str) -> int:
         return next(v.valueReference for v in self.mds[name].modelVariables if v.name == var)
@@ -101,25 +260,41 @@ class _Naive:
         return [v.name for v in self.mds[name].modelVariables if v.causality == "output"
                 and v.type == "Real"]
 
+    def open(self, steps: int) -> dict:
+        """Instantiated and initialised slaves, {name: FMU2Slave}."""
+        from fmpy.fmi2 import FMU2Slave
 
-def run_naive(fmus: dict[str, Path], steps: int) -> float:
-    """Seconds for the same run with fmpy's per-call wrappers (instantiation included)."""
-    start = time.perf_counter()
-    naive = _Naive(fmus, {"gain": {"k": 0.5}})
-    slaves = naive.slaves
-    inputs = {n: [(naive.vr(n, i), (s, o)) for s, o, t, i in LINKS if t == n] for n in ORDER}
-    outputs = {n: naive.outputs(n) for n in ORDER}
-    out_vrs = {n: [naive.vr(n, o) for o in outputs[n]] for n in ORDER}
+        slaves = {}
+        for name in ORDER:
+            md = self.mds[name]
+            slave = FMU2Slave(guid=md.guid, unzipDirectory=self.dirs[name],
+                              modelIdentifier=md.coSimulation.modelIdentifier,
+                              instanceName=name)
+            slave.instantiate()
+            slave.setupExperiment(startTime=0.0, stopTime=steps * H)
+            for var, value in PARAMS.get(name, {}).items():
+                slave.setReal([self.vr(name, var)], [value])
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+            slaves[name] = slave
+        return slaves
+
+
+def close_all(slaves: dict) -> None:
+    for slave in slaves.values():
+        slave.terminate()
+        slave.freeInstance()
+
+
+def run_naive(fmus: Slaves, steps: int) -> None:
+    """The run with fmpy's per-call wrappers, a dict of values and a list of rows."""
+    slaves = fmus.open(steps)
+    inputs = {n: [(fmus.vr(n, i), (s, o)) for s, o, t, i in LINKS if t == n] for n in ORDER}
+    outputs = {n: fmus.outputs(n) for n in ORDER}
+    out_vrs = {n: [fmus.vr(n, o) for o in outputs[n]] for n in ORDER}
     values: dict[tuple[str, str], float] = {}
     rows = []
     try:
-        for name, slave in slaves.items():
-            slave.instantiate()
-            slave.setupExperiment(startTime=0.0, stopTime=steps * H)
-            for var, value in naive.params.get(name, {}).items():
-                slave.setReal([naive.vr(name, var)], [value])
-            slave.enterInitializationMode()
-            slave.exitInitializationMode()
         for name, slave in slaves.items():
             values.update(zip(((name, o) for o in outputs[name]),
                               slave.getReal(out_vrs[name]), strict=True))
@@ -136,25 +311,17 @@ def run_naive(fmus: dict[str, Path], steps: int) -> float:
                                   slave.getReal(out_vrs[name]), strict=True))
         rows.append([steps * H] + [values[(n, o)] for n in ORDER for o in outputs[n]])
     finally:
-        for slave in slaves.values():
-            slave.terminate()
-            slave.freeInstance()
-    return time.perf_counter() - start
+        close_all(slaves)
 
 
-def run_floor(fmus: dict[str, Path], steps: int) -> float:
-    """Seconds for the raw FMI calls alone (1 set, 1 step, 1 get per FMU per step)."""
-    start = time.perf_counter()
-    naive = _Naive(fmus, {"gain": {"k": 0.5}})
+def run_floor(fmus: Slaves, steps: int) -> None:
+    """The raw FMI calls alone (1 set, 1 step, 1 get per FMU per step)."""
+    slaves = fmus.open(steps)
     calls = []
     try:
-        for name, slave in naive.slaves.items():
-            slave.instantiate()
-            slave.setupExperiment(startTime=0.0, stopTime=steps * H)
-            slave.enterInitializationMode()
-            slave.exitInitializationMode()
-            ins = [naive.vr(name, i) for s, o, t, i in LINKS if t == name]
-            outs = [naive.vr(name, o) for o in naive.outputs(name)]
+        for name, slave in slaves.items():
+            ins = [fmus.vr(name, i) for s, o, t, i in LINKS if t == name]
+            outs = [fmus.vr(name, o) for o in fmus.outputs(name)]
             in_vr = (ctypes.c_uint * max(len(ins), 1))(*ins)
             out_vr = (ctypes.c_uint * len(outs))(*outs)
             calls.append((
@@ -170,39 +337,41 @@ def run_floor(fmus: dict[str, Path], steps: int) -> float:
                 do_step(comp, t, H, 1)
                 get_real(comp, out_vr, n_out, out)
     finally:
-        for slave in naive.slaves.values():
-            slave.terminate()
-            slave.freeInstance()
-    return time.perf_counter() - start
+        close_all(slaves)
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Run the benchmark and print medians, the ratio and the per-FMU-step costs."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=20000)
-    parser.add_argument("--repeat", type=int, default=5)
-    args = parser.parse_args(argv)
-    with tempfile.TemporaryDirectory(prefix="quadfmu_bench_") as tmp:
-        fmus = qf_test_build.build_test_fmus(Path(tmp))
-        variants = {"master": run_master, "naive": run_naive, "floor": run_floor}
-        for fn in variants.values():  # warm up: extraction, imports, page cache
-            fn(fmus, 200)
-        times: dict[str, list[float]] = {name: [] for name in variants}
-        for _ in range(args.repeat):
-            for name, fn in variants.items():
-                times[name].append(fn(fmus, args.steps))
-    n_fmu = len(ORDER)
-    med = {name: statistics.median(ts) for name, ts in times.items()}
-    print(f"{n_fmu} FMUs, {args.steps} steps, {args.repeat} repetitions (medians)")
-    for name, value in med.items():
-        per = value / (args.steps * n_fmu) * 1e6
-        spread = ", ".join(f"{t:.3f}" for t in times[name])
-        print(f"  {name:<7} {value:8.3f} s   {per:6.2f} us per FMU-step   [{spread}]")
-    print(f"  naive / master = {med['naive'] / med['master']:.2f}")
-    overhead = (med["master"] - med["floor"]) / (args.steps * n_fmu) * 1e6
-    naive_overhead = (med["naive"] - med["floor"]) / (args.steps * n_fmu) * 1e6
-    print(f"  master overhead over the raw FMI calls: {overhead:.2f} us per FMU-step "
-          f"(naive: {naive_overhead:.2f} us)")
+def worker(tree: Path, toml: Path, steps: int, pairs: int, clock, variants: tuple[str, ...]
+           ) -> None:
+    """Measure in this process (``tree`` first on PYTHONPATH); print the samples as JSON."""
+    import orchestrator
+    from orchestrator import master
+
+    where = Path(orchestrator.__file__).resolve()
+    if not where.is_relative_to(tree.resolve()):
+        raise SystemExit(f"orchestrator imported from {where}, not from the tree {tree}")
+    fmus = Slaves(toml.parent)
+    runs = {"master": lambda n: master.run(toml, t_end=n * H),
+            "naive": lambda n: run_naive(fmus, n),
+            "floor": lambda n: run_floor(fmus, n)}
+
+    def per_step(name: str) -> float:
+        start = clock()
+        runs[name](1)
+        one = clock() - start
+        start = clock()
+        runs[name](steps)
+        return (clock() - start - one) / (steps - 1)
+
+    try:
+        for name in variants:  # warm up: imports, extraction, page cache
+            runs[name](WARM_STEPS)
+        samples: dict[str, list[float]] = {name: [] for name in variants}
+        for i in range(pairs):
+            for name in variants if i % 2 == 0 else variants[::-1]:
+                samples[name].append(per_step(name))
+    finally:
+        fmus.close()
+    print(json.dumps(samples))
 
 
 if __name__ == "__main__":
