@@ -1,53 +1,7 @@
-"""One entry point for assembly files: the reader is chosen by the file's suffix.
+"""Former home of :func:`load_assembly`: a thin re-export of
+:mod:`orchestrator.cosim.system.load` (issue 19), kept while other modules move. No
+private name was imported from here by another module."""
 
-``.ssp`` (an SSP archive, :mod:`orchestrator.cosim.ssp`) or anything else (a TOML
-assembly, :mod:`orchestrator.cosim.assembly`). Both readers import
-:mod:`orchestrator.cosim.assembly`; neither imports this module, so there is no cycle.
-"""
-
-from __future__ import annotations
-
-import os
-from pathlib import Path
-
-from orchestrator.cosim.assembly import Assembly, AssemblyError, read_toml
-from orchestrator.cosim.ssp import load_ssp
+from orchestrator.cosim.system.load import load_assembly
 
 __all__ = ["load_assembly"]
-
-
-def load_assembly(
-    path: str | os.PathLike, fmu_dir: str | os.PathLike | None = None, check: bool = True
-) -> Assembly:
-    """Read an assembly file, TOML or SSP, and (by default) check it against the FMUs.
-
-    Parameters
-    ----------
-    path : str or PathLike
-        A TOML assembly, or an SSP archive (suffix ``.ssp``); or the name of one of
-        quadfmu's packaged assemblies (``"paper"``), when no file of that name exists
-        (:func:`orchestrator.resources.assembly_file`).
-    fmu_dir : str or PathLike, optional
-        Look the FMUs up in this folder instead of the file's.
-    check : bool
-        Run :func:`orchestrator.cosim.assembly.check_assembly` now (it reads the model
-        descriptions; nothing is instantiated).
-
-    Returns
-    -------
-    Assembly
-
-    Raises
-    ------
-    AssemblyError
-        On any error in the file or against the FMUs.
-    """
-    from orchestrator.resources import ResourceError, assembly_file
-
-    try:
-        path = assembly_file(path)
-    except ResourceError as exc:
-        raise AssemblyError(str(exc)) from None
-    if Path(path).suffix.lower() == ".ssp":
-        return load_ssp(path, fmu_dir=fmu_dir, check=check)
-    return read_toml(path, fmu_dir=fmu_dir, check=check)

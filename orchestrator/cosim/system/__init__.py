@@ -12,4 +12,10 @@ one), and nothing of quadrotors. The arrows run down this list; none runs back.
 - :mod:`.checks`: ``check_assembly`` -> ``CheckedAssembly``, what the master runs; the time
   grid.
 - :mod:`.toml_reader` / :mod:`.toml_writer`: the TOML assembly format, read and written.
+- :mod:`.units`: unit names as SI base-unit exponents (SSP's ``ssc:Unit``).
+- :mod:`.ssp_format`: the SSP 1.0 vocabulary the reader and the writer share.
+- :mod:`.ssp_cache`: archives extracted once into a cache keyed by content, kept bounded.
+- :mod:`.ssp_reader` / :mod:`.ssp_writer`: SSP 1.0 archives, read (ours or another tool's)
+  and written (docs/ssp.md).
+- :mod:`.load`: ``load_assembly``, the reader chosen by the file's suffix.
 """
