@@ -19,7 +19,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _common import options, pyplot  # noqa: E402
 
 from orchestrator.cosim import master  # noqa: E402
-from orchestrator.cosim.load import load_assembly  # noqa: E402
+from orchestrator.cosim.system.load import load_assembly  # noqa: E402
 from orchestrator.study import metrics  # noqa: E402
 
 OURS = {"asmc": "PositionASMC.fmu", "pid": "PositionPID.fmu", "bs": "PositionBS.fmu",

@@ -165,7 +165,7 @@ _TABLES = {"position": POSITION_FMUS, "attitude": ATTITUDE_FMUS}
 
 def build_assembly(f: Flight):
     """The Assembly object a Flight describes (checked later by the master)."""
-    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.system.load import load_assembly
 
     a = load_assembly(f.assembly, fmu_dir=f.fmu_dir, check=False)
     return swap_roles(a, f.position, f.attitude)

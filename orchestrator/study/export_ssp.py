@@ -13,9 +13,9 @@ from orchestrator.study.common import PAPER_ASSEMBLY
 
 def cmd_export_ssp(args) -> int:
     """Write the assembly, with the flags' swaps and overrides applied, as an SSP."""
-    from orchestrator.cosim import assembly as asm
-    from orchestrator.cosim.load import load_assembly
-    from orchestrator.cosim.ssp import write_ssp
+    from orchestrator.cosim.system.errors import AssemblyError
+    from orchestrator.cosim.system.load import load_assembly
+    from orchestrator.cosim.system.ssp_writer import write_ssp
     from orchestrator.study.verbs import apply_swaps, parse_sets, usage_error
 
     try:
@@ -26,7 +26,7 @@ def cmd_export_ssp(args) -> int:
             a = a.with_parameters(params)
         a = a.with_experiment(t_end=args.t_end, step=args.dt, ordering=args.ordering)
         out = write_ssp(a, Path(args.out))
-    except (ValueError, OSError, asm.AssemblyError) as exc:
+    except (ValueError, OSError, AssemblyError) as exc:
         return usage_error(str(exc))
     order = " -> ".join(a.experiment.order) if a.experiment.order else "none"
     print(f"wrote {out} ({len(a.components)} components, {len(a.links())} connections, "

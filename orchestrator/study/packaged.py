@@ -18,7 +18,7 @@ from orchestrator.cosim.files import atomic_write_with
 
 def _rows() -> list[tuple[str, str, str, int, str]]:
     """(file, role, --position/--attitude key, bytes, build) of every packaged FMU."""
-    from orchestrator.cosim.assembly import fmu_build
+    from orchestrator.cosim.system.lookup import fmu_build
     from orchestrator.fmubuild.catalogue import FMUS
 
     specs = {s.name: s for s in FMUS}

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from orchestrator import resources
-from orchestrator.cosim.assembly import fmu_build
+from orchestrator.cosim.system.lookup import fmu_build
 from orchestrator.fmubuild.catalogue import FMUS
 
 

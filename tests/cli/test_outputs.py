@@ -241,8 +241,8 @@ def test_column_names_csv_must_quote_are_quoted_and_read_back(tmp_path):
     written by write_csv and by CSVStream with standard CSV quoting, and read back by
     Python's csv module, by pyarrow's CSV reader and by read_csv (it used to raise
     ValueError: field name ... cannot be written)."""
-    from orchestrator.cosim.assembly import Assembly, Component, Experiment
     from orchestrator.cosim.master import run
+    from orchestrator.cosim.system.model import Assembly, Component, Experiment
 
     fmu = _renamed_source(tmp_path, NAMES)
     asm = Assembly(name="quoted", experiment=Experiment(step=0.1, t_end=0.5),
@@ -461,8 +461,9 @@ def test_a_model_description_not_in_utf8_is_refused_by_info_and_simulate(tmp_pat
 @pytest.mark.parametrize("codec, declared", [("utf-16", None), ("shift_jis", "Shift_JIS"),
                                              ("big5", "Big5"), ("euc_jp", "EUC-JP")])
 def test_an_ssd_not_in_utf8_is_refused_by_simulate(tmp_path, codec, declared):
-    from orchestrator.cosim.load import load_assembly
-    from orchestrator.cosim.ssp import SSD_NAME, write_ssp
+    from orchestrator.cosim.system.load import load_assembly
+    from orchestrator.cosim.system.ssp_format import SSD_NAME
+    from orchestrator.cosim.system.ssp_writer import write_ssp
 
     good = write_ssp(load_assembly(PAPER, fmu_dir=FMUS), tmp_path / "good.ssp")
     bad = tmp_path / "bad.ssp"

@@ -38,7 +38,7 @@ def fmu_dir(built_fmus):
 
 def plan_of(fmu_dir, position=None, attitude=None, **options):
     from orchestrator.cosim import master
-    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.system.load import load_assembly
     from orchestrator.study import report
     from orchestrator.study.common import swap_roles
 
@@ -116,7 +116,7 @@ def test_report_names_the_controllers_everywhere_with_units(fmu_dir, tmp_path, m
     """A short PID run through simulate_report: every figure title names what flew, every
     axis has a unit, the metrics table has units and shows metrics.json's radians in deg."""
     from orchestrator.cosim import master
-    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.system.load import load_assembly
     from orchestrator.study import report
     from orchestrator.study.common import swap_roles
 

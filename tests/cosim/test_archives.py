@@ -24,8 +24,6 @@ import pytest
 import pythonfmu.builder  # noqa: F401  (first: an FMU run in this process would shadow it)
 
 from orchestrator.cosim import archive as archive_mod
-from orchestrator.cosim import ssp as ssp_mod
-from orchestrator.cosim.assembly import AssemblyError
 from orchestrator.cosim.fmu import (
     FMUFormatError,
     check_runnable,
@@ -33,8 +31,11 @@ from orchestrator.cosim.fmu import (
     extraction_root,
     fmu_info,
 )
-from orchestrator.cosim.load import load_assembly
 from orchestrator.cosim.master import RunOptions, prepare
+from orchestrator.cosim.system import ssp_cache
+from orchestrator.cosim.system import ssp_reader as ssp_mod
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.load import load_assembly
 
 REPO = Path(__file__).resolve().parents[2]
 FMUS = REPO / "fmus"
@@ -287,7 +288,7 @@ def test_an_fmu_without_a_binary_for_this_platform_is_refused_naming_it(tmp_path
 
 @pytest.fixture(scope="module")
 def ssp_archive(tmp_path_factory) -> Path:
-    from orchestrator.cosim.ssp import write_ssp
+    from orchestrator.cosim.system.ssp_writer import write_ssp
 
     paper = load_assembly(PAPER, fmu_dir=FMUS)
     return write_ssp(paper, tmp_path_factory.mktemp("ssp") / "paper.ssp")
@@ -331,7 +332,7 @@ def test_a_refused_archive_leaves_nothing_in_the_cache(tmp_path, ssp_archive):
 
 HOLD = textwrap.dedent("""
     import sys, time
-    from orchestrator.cosim import ssp
+    from orchestrator.cosim.system import ssp_reader as ssp
     ssp.read_ssp(sys.argv[1], cache_dir=sys.argv[2])
     print("held", flush=True)
     time.sleep(60)
@@ -360,13 +361,13 @@ def test_the_cache_is_bounded_and_never_removes_an_entry_in_use(tmp_path, ssp_ar
         names = [p.name.split("-")[0] for p in _entries(cache)]
         assert names == ["first", "second"]  # over the bound, but first is in use
         assert not stale.exists()
-        ssp_mod._unhold(next(p for p in _entries(cache) if p.name.startswith("second")))
+        ssp_cache.release(next(p for p in _entries(cache) if p.name.startswith("second")))
         ssp_mod.read_ssp(third, cache_dir=cache)
         assert [p.name.split("-")[0] for p in _entries(cache)] == ["first", "third"]
     finally:
         holder.kill()
         holder.wait()
-    removed = ssp_mod.clean_cache(cache)
+    removed = ssp_cache.clean_cache(cache)
     assert [p.name.split("-")[0] for p in removed] == ["first"]
     assert [p.name.split("-")[0] for p in _entries(cache)] == ["third"]
 
@@ -388,7 +389,8 @@ def test_escaped_and_absolute_ssp_sources_are_refused(tmp_path, ssp_archive, sou
 def test_a_connection_from_an_input_is_refused(tmp_path):
     import dataclasses
 
-    from orchestrator.cosim.assembly import Connection, check_assembly
+    from orchestrator.cosim.system.checks import check_assembly
+    from orchestrator.cosim.system.model import Connection
 
     a = load_assembly(PAPER, fmu_dir=FMUS, check=False)
     wrong = dataclasses.replace(a, connections=(*a.connections, Connection(
@@ -404,8 +406,8 @@ def test_two_instances_of_one_fmu_are_independent(tmp_path):
     sys.path.insert(0, str(REPO / "tests" / "cosim" / "fmu_src"))
     import qf_test_build
 
-    from orchestrator.cosim.assembly import Assembly, Component, Connection, Experiment
     from orchestrator.cosim.master import run
+    from orchestrator.cosim.system.model import Assembly, Component, Connection, Experiment
 
     built = qf_test_build.build_test_fmus()
     folder = built["source"].parent

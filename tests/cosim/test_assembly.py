@@ -13,16 +13,13 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 
-from orchestrator.cosim.assembly import (  # noqa: E402
-    AssemblyError,
-    check_assembly,
-    parse_assembly,
-    time_grid,
-    write_assembly,
-)
 from orchestrator.cosim.fmu import fmu_info, read_interval_outputs  # noqa: E402
-from orchestrator.cosim.load import load_assembly  # noqa: E402
 from orchestrator.cosim.record import read_csv, read_npz, write_csv, write_npz  # noqa: E402
+from orchestrator.cosim.system.checks import check_assembly, time_grid  # noqa: E402
+from orchestrator.cosim.system.errors import AssemblyError  # noqa: E402
+from orchestrator.cosim.system.load import load_assembly  # noqa: E402
+from orchestrator.cosim.system.toml_reader import parse_assembly  # noqa: E402
+from orchestrator.cosim.system.toml_writer import write_assembly  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -5,15 +5,11 @@ from __future__ import annotations
 
 import pytest
 
-from orchestrator.cosim.assembly import (
-    Assembly,
-    AssemblyError,
-    Component,
-    Experiment,
-    check_assembly,
-    parse_assembly,
-)
-from orchestrator.cosim.load import load_assembly
+from orchestrator.cosim.system.checks import check_assembly
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.load import load_assembly
+from orchestrator.cosim.system.model import Assembly, Component, Experiment
+from orchestrator.cosim.system.toml_reader import parse_assembly
 from orchestrator.study.common import FMU_DIR
 
 

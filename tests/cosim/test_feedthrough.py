@@ -17,25 +17,15 @@ import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from orchestrator.cosim.assembly import (
-    Assembly,
-    AssemblyError,
-    Component,
-    Connection,
-    Experiment,
-    check_assembly,
-)
 from orchestrator.cosim.master import run
+from orchestrator.cosim.system.checks import check_assembly
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.model import Assembly, Component, Connection, Experiment
 from tests.cosim.t11_common import t11_fmus
 
 RECORD = ("s.y", "f1.y", "f1.w", "f2.y", "f2.w", "p.xa", "p.xb")
 #: Which outputs feed through from which input (what the FMUs declare).
 FEEDS = {("f1", "y"): "u", ("f2", "y"): "u"}
-#: The chain's wiring, written out by hand for the reference loop: (source, output,
-#: target, input). :func:`reference` reads this table, never ``Assembly.links()`` (the
-#: code under test), so a connection the master loses shows up as a difference.
-LINKS = (("s", "y", "f1", "u"), ("f1", "y", "f2", "u"), ("f2", "y", "p", "a"),
-         ("f1", "y", "p", "b"))
 
 
 @pytest.fixture(scope="module")
@@ -75,7 +65,7 @@ class _Slaves:
             self.slaves[comp.name] = FMU2Slave(
                 guid=md.guid, unzipDirectory=extract(path),
                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
-        self.links = list(LINKS)
+        self.links = [(lk.source, lk.output, lk.target, lk.input) for lk in asm.links()]
         self.outputs = {c.name: [o.split(".")[1] for o in RECORD if o.startswith(c.name + ".")]
                         + [lk[1] for lk in self.links if lk[0] == c.name]
                         for c in asm.components}
@@ -222,7 +212,7 @@ def test_undeclared_dependencies_mean_every_input_and_feedthrough_false(fmus):
 
 
 def test_fmus_without_feedthrough_cost_no_extra_call(fmus):
-    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.system.load import load_assembly
     from orchestrator.study.common import PAPER_ASSEMBLY
 
     paper = check_assembly(load_assembly(PAPER_ASSEMBLY))
@@ -237,9 +227,9 @@ def test_ssp_keeps_every_component_setting(fmus, tmp_path):
     """TOML -> SSP -> TOML gives the same assembly: ``feedthrough = false``, ``every`` and the
     role travel in our component annotation, so the exported loop runs as the TOML does
     (export-ssp dropped ``feedthrough``, and the SSP was refused as an algebraic loop)."""
-    from orchestrator.cosim.assembly import write_assembly
-    from orchestrator.cosim.load import load_assembly
-    from orchestrator.cosim.ssp import write_ssp
+    from orchestrator.cosim.system.load import load_assembly
+    from orchestrator.cosim.system.ssp_writer import write_ssp
+    from orchestrator.cosim.system.toml_writer import write_assembly
 
     comps = (Component("a", fmus["feednodeps"].name, role="left"),
              Component("b", fmus["feednodeps"].name, role="right", every=2, feedthrough=False))

@@ -17,8 +17,10 @@ import pytest
 
 from orchestrator import resources
 from orchestrator.cosim import master
-from orchestrator.cosim.assembly import AssemblyError, check_assembly, fmu_build
-from orchestrator.cosim.load import load_assembly
+from orchestrator.cosim.system.checks import check_assembly
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.load import load_assembly
+from orchestrator.cosim.system.lookup import fmu_build
 
 PACKAGED = resources.fmu_dir()
 PAPER = resources.data_dir("assemblies") / "paper.toml"

@@ -31,15 +31,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 import qf_test_build  # noqa: E402
 
 from orchestrator.cosim import fmu as fmu_module  # noqa: E402
-from orchestrator.cosim.assembly import (  # noqa: E402
-    Assembly,
-    AssemblyError,
-    Component,
-    Connection,
-    Experiment,
-    load_assembly,
-    write_assembly,
-)
 from orchestrator.cosim.master import (  # noqa: E402
     RunOptions,
     SimulationError,
@@ -49,6 +40,15 @@ from orchestrator.cosim.master import (  # noqa: E402
     simulate,
 )
 from orchestrator.cosim.record import read_csv, write_csv  # noqa: E402
+from orchestrator.cosim.system.errors import AssemblyError  # noqa: E402
+from orchestrator.cosim.system.model import (  # noqa: E402
+    Assembly,
+    Component,
+    Connection,
+    Experiment,
+)
+from orchestrator.cosim.system.toml_reader import read_toml as load_assembly  # noqa: E402
+from orchestrator.cosim.system.toml_writer import write_assembly  # noqa: E402
 
 NAN = float("nan")
 

@@ -25,7 +25,9 @@ from hypothesis import strategies as st
 
 from orchestrator.cosim import fmu as fmu_module
 from orchestrator.cosim import master
-from orchestrator.cosim.assembly import AssemblyError, FMUFormatError, load_assembly
+from orchestrator.cosim.fmu import FMUFormatError
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.toml_reader import read_toml as load_assembly
 from orchestrator.study.verbs import parse_sets
 
 REPO = Path(__file__).resolve().parents[2]
@@ -158,7 +160,7 @@ def test_toml_fields_are_run_or_refused(tmp_path_factory, key, value):
 
 @pytest.fixture(scope="module")
 def paper_ssp(tmp_path_factory) -> Path:
-    from orchestrator.cosim.ssp import write_ssp
+    from orchestrator.cosim.system.ssp_writer import write_ssp
 
     path = tmp_path_factory.mktemp("ssp") / "paper.ssp"
     write_ssp(load_assembly(PAPER, check=False).with_experiment(t_end=1.0), path)

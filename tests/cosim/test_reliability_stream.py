@@ -16,14 +16,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 import qf_test_build  # noqa: E402
 
 from orchestrator.cosim import master  # noqa: E402
-from orchestrator.cosim.assembly import (  # noqa: E402
+from orchestrator.cosim.record import CSVStream, read_csv, write_csv  # noqa: E402
+from orchestrator.cosim.system.errors import AssemblyError  # noqa: E402
+from orchestrator.cosim.system.model import (  # noqa: E402
     Assembly,
-    AssemblyError,
     Component,
     Connection,
     Experiment,
 )
-from orchestrator.cosim.record import CSVStream, read_csv, write_csv  # noqa: E402
 
 
 @pytest.fixture(scope="module")

@@ -15,14 +15,9 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cosim.assembly import (
-    Assembly,
-    Component,
-    Connection,
-    Experiment,
-    write_assembly,
-)
 from orchestrator.cosim.record import read_csv
+from orchestrator.cosim.system.model import Assembly, Component, Connection, Experiment
+from orchestrator.cosim.system.toml_writer import write_assembly
 from tests.cosim.t11_common import t11_fmus
 
 REPO = Path(__file__).resolve().parents[2]

@@ -9,15 +9,11 @@ from __future__ import annotations
 
 import pytest
 
-from orchestrator.cosim.assembly import (
-    Assembly,
-    AssemblyError,
-    Component,
-    Experiment,
-    check_assembly,
-    parse_assembly,
-)
 from orchestrator.cosim.master import run
+from orchestrator.cosim.system.checks import check_assembly
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.model import Assembly, Component, Experiment
+from orchestrator.cosim.system.toml_reader import parse_assembly
 from tests.cosim.t11_common import t11_fmus
 
 H, N = 0.5, 4

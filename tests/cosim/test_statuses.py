@@ -13,8 +13,8 @@ import math
 
 import pytest
 
-from orchestrator.cosim.assembly import Assembly, Component, Connection, Experiment
 from orchestrator.cosim.master import RunOptions, SimulationError, execute, prepare, run
+from orchestrator.cosim.system.model import Assembly, Component, Connection, Experiment
 from tests.cosim.t11_common import t11_fmus
 
 H, N = 0.1, 10

@@ -11,17 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from orchestrator.cosim.assembly import (
-    Assembly,
-    AssemblyError,
-    Component,
-    Connection,
-    Experiment,
-    check_assembly,
-)
 from orchestrator.cosim.info import describe
 from orchestrator.cosim.master import run
 from orchestrator.cosim.record import read_csv, write_csv
+from orchestrator.cosim.system.checks import check_assembly
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.model import Assembly, Component, Connection, Experiment
 from tests.cosim.t11_common import t11_fmus
 
 PORTS = ("real", "int", "bool", "str", "enum")
@@ -118,8 +113,8 @@ def test_start_values_of_every_type_via_with_parameters(fmus):
 
 
 def test_ssp_round_trip_keeps_typed_connections(fmus, tmp_path):
-    from orchestrator.cosim.load import load_assembly
-    from orchestrator.cosim.ssp import write_ssp
+    from orchestrator.cosim.system.load import load_assembly
+    from orchestrator.cosim.system.ssp_writer import write_ssp
 
     asm = pair(fmus)
     back = load_assembly(write_ssp(asm, tmp_path / "types.ssp"))

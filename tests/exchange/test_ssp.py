@@ -15,9 +15,13 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim import master
-from orchestrator.cosim.assembly import AssemblyError, check_assembly
-from orchestrator.cosim.load import load_assembly
-from orchestrator.cosim.ssp import NS, SSD_NAME, parse_unit, read_ssp, write_ssp
+from orchestrator.cosim.system.checks import check_assembly
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.load import load_assembly
+from orchestrator.cosim.system.ssp_format import NS, SSD_NAME
+from orchestrator.cosim.system.ssp_reader import read_ssp
+from orchestrator.cosim.system.ssp_writer import write_ssp
+from orchestrator.cosim.system.units import parse_unit
 
 REPO = Path(__file__).resolve().parents[2]
 PAPER = REPO / "assemblies" / "paper.toml"

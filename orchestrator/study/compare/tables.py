@@ -96,7 +96,7 @@ def baseline_gains_flown(options: CompareOptions) -> dict:
     """
     from fmpy import read_model_description
 
-    from orchestrator.cosim.assembly import load_assembly
+    from orchestrator.cosim.system.toml_reader import read_toml as load_assembly
     from orchestrator.fmubuild.catalogue import BASELINES, POSITION_FMUS
     from orchestrator.study.tune_baselines.options import GAINS_FILE, PLACEHOLDERS
 

@@ -199,7 +199,8 @@ def record_inputs(fmu_dir: Path, paper: Path) -> dict[str, tuple[list[str], np.n
     given before doStep(t_k).
     """
     from orchestrator.cosim import master
-    from orchestrator.cosim.assembly import check_assembly, load_assembly
+    from orchestrator.cosim.system.checks import check_assembly
+    from orchestrator.cosim.system.toml_reader import read_toml as load_assembly
     from orchestrator.study.common import swap_roles
 
     out = {}

@@ -13,8 +13,11 @@ from collections.abc import Callable, Iterator, Set
 from dataclasses import dataclass
 from pathlib import Path
 
-from orchestrator.cosim import assembly as asm
-from orchestrator.cosim.load import load_assembly
+from orchestrator.cosim.system.checks import CheckedAssembly, check_assembly, time_grid
+from orchestrator.cosim.system.errors import AssemblyError
+from orchestrator.cosim.system.load import load_assembly
+from orchestrator.cosim.system.model import Assembly
+from orchestrator.cosim.system.toml_writer import dumps_assembly
 from orchestrator.study.common import swap_roles
 from orchestrator.study.sweep.model import Study, StudyError
 from orchestrator.study.sweep.sampling import Element, NotFinite, applied, draw_sample
@@ -215,7 +218,7 @@ def _start(info, name):
     return float(var.start)
 
 
-def _elements(study: Study, checked: asm.CheckedAssembly) -> tuple[Element, ...]:
+def _elements(study: Study, checked: CheckedAssembly) -> tuple[Element, ...]:
     out = []
     for i, u in enumerate(study.uncertain):
         key = f"uncertain[{i}].param"
@@ -256,34 +259,34 @@ def _digest_of(path: Path, files: dict, seen: dict) -> str:
     return digest
 
 
-def _variant(study: Study, base: asm.Assembly, index: int, files: dict, seen: dict):
+def _variant(study: Study, base: Assembly, index: int, files: dict, seen: dict):
     v = study.variants[index]
     where = f"variants[{index}]"
     try:
         a = swap_roles(base, v.position, v.attitude)
-    except (ValueError, asm.AssemblyError) as exc:
+    except (ValueError, AssemblyError) as exc:
         raise StudyError(study.source, f"{where}.position/attitude",
                          (v.position, v.attitude), str(exc)) from None
     staged = []
     for key, pairs in (("set", study.fixed), (f"{where}.set", v.params)):
         try:
             a = a.with_parameters(dict(pairs))
-        except asm.AssemblyError as exc:
+        except AssemblyError as exc:
             raise StudyError(study.source, key, dict(pairs), str(exc)) from None
         staged.append((key, pairs, a))
     if study.t_end is not None:
         try:
             a = a.with_experiment(t_end=study.t_end)
-            asm.time_grid(a.experiment)
-        except asm.AssemblyError as exc:
+            time_grid(a.experiment)
+        except AssemblyError as exc:
             raise StudyError(study.source, "t_end", study.t_end, str(exc)) from None
     try:
-        checked = asm.check_assembly(a)  # once per variant (a study may have thousands)
-    except asm.AssemblyError as exc:  # which key is at fault: check stage by stage
+        checked = check_assembly(a)  # once per variant (a study may have thousands)
+    except AssemblyError as exc:  # which key is at fault: check stage by stage
         for key, pairs, stage in staged:
             try:
-                asm.check_assembly(stage)
-            except asm.AssemblyError as inner:
+                check_assembly(stage)
+            except AssemblyError as inner:
                 raise StudyError(study.source, key, dict(pairs), str(inner)) from None
         raise StudyError(study.source, "t_end", study.t_end, str(exc)) from None
     fmus = []
@@ -307,8 +310,8 @@ def make_plan(study: Study, progress: Callable[[int, int], None] | None = None) 
     """
     try:
         base = load_assembly(study.assembly, fmu_dir=study.fmu_dir, check=False)
-        asm.check_assembly(base)
-    except asm.AssemblyError as exc:
+        check_assembly(base)
+    except AssemblyError as exc:
         raise StudyError(study.source, "assembly", study.assembly, str(exc)) from None
     files: dict = {}
     seen: dict = {}
@@ -333,7 +336,7 @@ def make_plan(study: Study, progress: Callable[[int, int], None] | None = None) 
                 raise StudyError(study.source, "noise.seeds", col, "must be an Integer parameter")
             given = checked.parameters[comp]
             nominal.append((col, given[pname] if pname in given else _start(info, pname)))
-        text = asm.dumps_assembly(a, base_dir=Path(study.assembly).parent)
+        text = dumps_assembly(a, base_dir=Path(study.assembly).parent)
         variants.append(VariantPlan(v.name, text, fmus, tuple(nominal)))
         if progress is not None:
             progress(i + 1, len(study.variants))

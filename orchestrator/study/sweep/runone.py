@@ -18,8 +18,9 @@ import socket
 import threading
 import time
 
-from orchestrator.cosim import assembly as asm
 from orchestrator.cosim import master
+from orchestrator.cosim.system.model import Assembly
+from orchestrator.cosim.system.toml_reader import parse_assembly
 from orchestrator.study import metrics as mt
 from orchestrator.study.sweep.fmucache import verified_path
 from orchestrator.study.sweep.model import METRICS
@@ -38,7 +39,7 @@ _assemblies: dict = {}
 last_setup_s: list[float] = []
 
 
-def build_assembly(spec: RunSpec) -> asm.Assembly:
+def build_assembly(spec: RunSpec) -> Assembly:
     """The run's assembly, its FMUs taken from this machine's digest-keyed cache.
 
     Raises
@@ -49,7 +50,7 @@ def build_assembly(spec: RunSpec) -> asm.Assembly:
     key = (spec.assembly_toml, spec.fmus)
     a = _assemblies.get(key)
     if a is None:
-        a = asm.parse_assembly(tomllib.loads(spec.assembly_toml))
+        a = parse_assembly(tomllib.loads(spec.assembly_toml))
         # content checked once per process and study (FMUCacheError: not flown)
         paths = {comp: verified_path(digest, name) for comp, name, digest in spec.fmus}
         comps = tuple(dataclasses.replace(c, fmu=paths[c.name]) for c in a.components)
