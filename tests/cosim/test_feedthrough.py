@@ -26,6 +26,11 @@ from tests.cosim.t11_common import t11_fmus
 RECORD = ("s.y", "f1.y", "f1.w", "f2.y", "f2.w", "p.xa", "p.xb")
 #: Which outputs feed through from which input (what the FMUs declare).
 FEEDS = {("f1", "y"): "u", ("f2", "y"): "u"}
+#: The chain's wiring, written out by hand for the reference loop: (source, output,
+#: target, input). :func:`reference` reads this table, never ``Assembly.links()`` (the
+#: code under test), so a connection the master loses shows up as a difference.
+LINKS = (("s", "y", "f1", "u"), ("f1", "y", "f2", "u"), ("f2", "y", "p", "a"),
+         ("f1", "y", "p", "b"))
 
 
 @pytest.fixture(scope="module")
@@ -65,7 +70,7 @@ class _Slaves:
             self.slaves[comp.name] = FMU2Slave(
                 guid=md.guid, unzipDirectory=extract(path),
                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=comp.name)
-        self.links = [(lk.source, lk.output, lk.target, lk.input) for lk in asm.links()]
+        self.links = list(LINKS)
         self.outputs = {c.name: [o.split(".")[1] for o in RECORD if o.startswith(c.name + ".")]
                         + [lk[1] for lk in self.links if lk[0] == c.name]
                         for c in asm.components}
