@@ -1,9 +1,11 @@
 """Shared helpers of the claims suite (``pytest -m claims``).
 
-The claims suite runs what the README says, as a user would (the ``quadfmu``
-commands through a real subprocess, on a fresh build of the FMUs), and asserts
-every figure the README states *to the digits it states them*: a README value of
-0.00539 holds when the measured value rounds to 0.00539.
+The claims suite runs what the README and the docs say, as a user would (the
+``quadfmu`` commands through a real subprocess, on a fresh build of the FMUs), and
+asserts every figure they state *to the digits they state it*: a stated value of
+0.00539 holds when the measured value rounds to 0.00539. Each figure is held where it
+is written: the README's simulate run in README.md, the experiments' figures in
+docs/experiments.md (``held_in(page)`` gives the assertion for one page).
 
 Every test module here marks itself ``pytestmark = [pytest.mark.claims,
 pytest.mark.slow]`` (the claims fly the README's real scenarios).
@@ -35,23 +37,37 @@ def rounds_to(measured: float, stated: str) -> bool:
     return any(m.quantize(quantum, rounding=r) == d for r in (ROUND_HALF_UP, ROUND_HALF_EVEN))
 
 
-def in_readme(stated: str) -> bool:
-    """True when the figure appears in README.md as a number of its own (a leading minus
-    may be written as U+2212)."""
-    text = (REPO / "README.md").read_text(encoding="utf-8")
+def in_doc(page: str, stated: str) -> bool:
+    """True when the figure appears in ``page`` (a path from the repository's top,
+    "README.md" or "docs/experiments.md") as a number of its own (a leading minus may be
+    written as U+2212)."""
+    text = (REPO / page).read_text(encoding="utf-8")
     forms = {stated, stated.replace("-", "\u2212", 1) if stated.startswith("-") else stated}
     return any(re.search(rf"(?<![\d.]){re.escape(f)}(?![\d])", text) for f in forms)
 
 
-def assert_rounds_to(measured: float, stated: str, what: str) -> None:
-    """Assert :func:`rounds_to`, naming the README figure in the message.
+def in_readme(stated: str) -> bool:
+    """:func:`in_doc` for README.md."""
+    return in_doc("README.md", stated)
 
-    The stated figure must also be in README.md: a claim test holds what the README says,
-    so editing a figure there without its test (or the reverse) fails here."""
-    assert in_readme(stated), f"{what} = {stated} is held here but README.md does not state it"
-    assert rounds_to(measured, stated), (
-        f"README states {what} = {stated}; measured {measured!r}"
-    )
+
+def held_in(page: str):
+    """The assertion of :func:`rounds_to` for the figures that ``page`` states.
+
+    The stated figure must also be in that page: a claim test holds what the page says,
+    so editing a figure there without its test (or the reverse), or moving it to another
+    page without its test, fails here."""
+
+    def assert_rounds_to(measured: float, stated: str, what: str) -> None:
+        assert in_doc(page, stated), f"{what} = {stated} is held here but {page} does not state it"
+        assert rounds_to(measured, stated), (
+            f"{page} states {what} = {stated}; measured {measured!r}")
+
+    return assert_rounds_to
+
+
+#: The assertion for the figures of README.md (the simulate run it shows).
+assert_rounds_to = held_in("README.md")
 
 
 def quadfmu(*args, cwd: Path = REPO, timeout: float = 900) -> subprocess.CompletedProcess:

@@ -1,7 +1,7 @@
-"""README, "Experiments" → "Table 2 and the attitude comparison": every figure it states.
+"""docs/experiments.md, Table 2 and the attitude comparison, measured: every figure stated.
 
 Runs the section's commands as a user would, once each (module fixtures; both at the
-``--seeds`` default, 3, which is what the README's "mean over RBF seeds 0–2" and its
+``--seeds`` default, 3, which is what the page's "mean over RBF seeds 0–2" and its
 mass-20 figures are: with seed 0 alone F̂_z is 2.45, not 2.44):
 
 * ``quadfmu compare --noise`` (12 flights of 100 s), read from ``table2.csv``,
@@ -18,7 +18,10 @@ import re
 
 import pytest
 
-from .conftest import assert_rounds_to, quadfmu
+from .conftest import held_in, quadfmu
+
+#: the figures of this module are stated in docs/experiments.md, Results measured here
+assert_rounds_to = held_in("docs/experiments.md")
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
@@ -26,7 +29,7 @@ AXES = ("x", "y", "z")
 ANGLES = ("phi", "theta", "psi")
 G, M_PLANT, M_NOM = 9.81, 1.5, 1.2
 
-#: README Table 2: label in table2.csv -> (ours e_x, e_y, e_z; the paper's, or None)
+#: the page's Table 2: label in table2.csv -> (ours e_x, e_y, e_z; the paper's, or None)
 TABLE2 = {
     "ASMC, preset paper": (("0.00528", "0.00674", "0.02627"), ("0.02491", "0.01759", "0.06690")),
     "ASMC, preset active": (("0.00366", "0.00446", "0.02622"), None),
@@ -34,7 +37,7 @@ TABLE2 = {
     "BS": (("0.00257", "0.00308", "0.03190"), ("0.03105", "0.03402", "0.18530")),
     "SMC": (("0.00205", "0.00184", "0.02794"), ("0.03095", "0.02819", "0.07410")),
 }
-#: rows of the README's "our errors are 0.05–0.4 times the paper's" (the ranked four)
+#: rows of the page's "our errors are 0.05–0.4 times the paper's" (the ranked four)
 RANKED = ("ASMC, preset paper", "PID", "BS", "SMC")
 
 
@@ -88,7 +91,7 @@ def test_table2_row(nominal, label):
         cell = row[f"paper_rms_e{a}"]
         if paper is None:
             # the active preset is the same proposed controller: the verb repeats the
-            # paper's proposed column beside it (the README leaves it out)
+            # paper's proposed column beside it (the page leaves it out)
             assert cell == nominal["table2"]["ASMC, preset paper"][f"paper_rms_e{a}"]
         else:
             assert_rounds_to(float(cell), paper[i], f"the paper's {label} e_{a} (bracketed)")
@@ -134,9 +137,9 @@ def test_mfismc_overshoot(nominal):
     att = nominal["attitude"]
     for a in ("phi", "theta"):
         assert_rounds_to(_f(att[("MFISMC", a)], "overshoot_pct"), "3", f"MFISMC {a} overshoot [%]")
-    # README says "about 3 % overshoot" for all three; ψ has essentially none
+    # the page says "about 3 % overshoot" for all three; ψ has essentially none
     assert_rounds_to(_f(att[("MFISMC", "psi")], "overshoot_pct"), "0.007",
-                     "MFISMC psi overshoot [%] (measured; README: about 3)")
+                     "MFISMC psi overshoot [%] (measured; the page: about 3)")
 
 
 def test_mfismc_steady_state_error(nominal):
@@ -151,8 +154,8 @@ def test_attitude_pid_settling_and_residual_errors(nominal):
     for a in ("theta", "psi"):  # never settles: n/a (NaN) in the verb's table
         assert math.isnan(_f(att[("PID", a)], "settling_s")), a
     th = att[("PID", "theta")]
-    # README: "a 0.3–0.5° oscillation"; measured over the last 20 s: amplitude 0.56°
-    # (the same from 10 s on), mean |e| 0.28° (README correction proposed)
+    # the page: "a 0.3–0.5° oscillation"; measured over the last 20 s: amplitude 0.56°
+    # (the same from 10 s on), mean |e| 0.28°
     assert_rounds_to(_f(th, "max_abs_last_deg"), "0.56",
                      "attitude PID theta oscillation amplitude, last 20 s [°]")
     assert_rounds_to(_f(th, "steady_state_deg"), "0.28",

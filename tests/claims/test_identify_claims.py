@@ -1,8 +1,8 @@
-"""README, "Identification (Algorithm 1)": ``quadfmu identify`` and every figure the
-README states about it, that the shipped defaults are this identification, and
+"""docs/experiments.md, Identification, measured: ``quadfmu identify`` and every figure
+that section states, that the shipped defaults are this identification, and
 ``--update-defaults`` (refusal of a run that did not converge; a real rewrite).
 
-The README's command (``quadfmu identify --fmu-dir F --out TMP``) runs once for the
+The page's command (``quadfmu identify --fmu-dir F --out TMP``) runs once for the
 module in a subprocess on a fresh build; the figures are read from the files it writes
 (``iterations.json``, ``identified.json``, ``summary.json``, ``identify.md``).
 
@@ -21,15 +21,18 @@ from fmpy import read_model_description
 from numpy.testing import assert_allclose
 
 from orchestrator.study import identify as idf
-from tests.claims.conftest import assert_rounds_to, quadfmu
+from tests.claims.conftest import held_in, quadfmu
+
+#: the figures of this module are stated in docs/experiments.md, Results measured here
+assert_rounds_to = held_in("docs/experiments.md")
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
-#: README: "identified G diagonal 57.325 / 57.233 / 31.496"
+#: the page: "identified G diagonal 57.325 / 57.233 / 31.496"
 G_DIAG = ("57.325", "57.233", "31.496")
-#: README: "against 1/J = 57.307 / 57.307 / 31.496"
+#: the page: "against 1/J = 57.307 / 57.307 / 31.496"
 INV_J = ("57.307", "57.307", "31.496")
-#: README: "relative change 3.3e-2, then 1.7e-3 <= eps = 1e-2"
+#: the page: "relative change 3.3e-2, then 1.7e-3 <= eps = 1e-2"
 CHANGES = ("3.3e-2", "1.7e-3")
 EPS = 1e-2
 
@@ -92,7 +95,7 @@ def test_G_diagonal_against_inverse_inertia(run, claims_fmus):
         assert_rounds_to(x, stated, "1/J")
     assert_allclose(run["summary"]["physics"]["reference_diag"], inv_j, rtol=1e-15, atol=0)
     rel = np.abs(np.diag(G) * np.array([J["Jx"], J["Jy"], J["Jz"]]) - 1.0)
-    # README: "within 0.13 %" -- the largest error is that figure
+    # the page: "within 0.13 %" -- the largest error is that figure
     assert rel.max() <= 0.13e-2
     assert_rounds_to(100 * rel.max(), "0.13", "largest |G_ii J_i - 1| [%]")
     assert_allclose(run["summary"]["physics"]["max_abs_diag_rel_error"], rel.max(),
@@ -108,7 +111,7 @@ def test_largest_off_diagonal_of_its_diagonal(run):
 
 
 def test_z_axis_without_gyroscopic_term_is_exact_and_F1_angle_entries(run):
-    """README: the remaining error is the gyroscopic term (Jy − Jz)/Jx·q·r, which F1's
+    """the page: the remaining error is the gyroscopic term (Jy − Jz)/Jx·q·r, which F1's
     angle columns absorb. The z axis has none (Jx = Jy), so its row is identified exactly;
     the φ and θ rows carry angle entries of 0.61 to 0.89 in magnitude."""
     F1 = np.asarray(run["identified"]["F1"], float)
@@ -132,7 +135,7 @@ def test_shipped_defaults_are_this_identification(run, claims_fmus):
         assert_allclose(run["identified"][k], shipped[k], rtol=SHIPPED_RTOL,
                         atol=SHIPPED_RTOL * scale, err_msg=k)
     assert "converged after 2 iteration(s)" in shipped["source"]
-    assert "--t1 20 --eps 0.01" in shipped["source"]  # the README's command, defaults
+    assert "--t1 20 --eps 0.01" in shipped["source"]  # the page's command, defaults
     # and the fresh MFISMC FMU carries them as its parameter defaults; its
     # modelDescription prints 16 significant digits, which need not round-trip a double
     # (measured: 7 of the 27 entries one ulp off), hence rtol 1e-15 rather than equality

@@ -1,11 +1,11 @@
-"""README, "Experiments" → "SARSA": the committed tuned gains re-flown.
+"""docs/experiments.md, SARSA, measured: the committed tuned gains re-flown.
 
 ``quadfmu tune --refly-only`` flies the original MFISMC gains and the committed
 ``src/controller_fmu/data/mfismc_tuned.json`` once noise-free (T1 = 20 s) and five times
 each with measurement noise on fresh seeds, and writes ``summary.json`` and ``tune.md``;
-every SARSA figure of the README is read from them.
+every SARSA figure of the page is read from them.
 
-What the committed file cannot back: the README's "the lowest total among the evaluated
+What the committed file cannot back: the page's "the lowest total among the evaluated
 sets that worsen no channel" is a property of the learning run's candidates, and the
 committed file records only the six chosen gains (no candidates, no totals, no episode).
 Only its necessary part, "worsens no channel" (noise off), is checked here.
@@ -17,16 +17,19 @@ import json
 
 import pytest
 
-from orchestrator.study import sarsa
+from orchestrator.study import tune as sarsa
 
-from .conftest import assert_rounds_to, quadfmu
+from .conftest import held_in, quadfmu
+
+#: the figures of this module are stated in docs/experiments.md, Results measured here
+assert_rounds_to = held_in("docs/experiments.md")
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
-#: README: change of E_l + E_j noise off, and paired change with noise (mean, sd), %
+#: the page: change of E_l + E_j noise off, and paired change with noise (mean, sd), %
 NOISE_OFF = {"phi": "-3.5", "theta": "-5.6", "psi": "-1.4"}
 NOISE_ON = {"phi": ("14.4", "2.0"), "theta": ("-6.1", "1.4"), "psi": ("6.6", "0.5")}
-#: README: the paper's changes it quotes
+#: the page: the paper's changes it quotes
 PAPER = {"phi": "-92.97", "theta": "-78.18", "psi": "-0.37"}
 
 

@@ -1,16 +1,16 @@
-"""README, "Experiments" → "Baseline tuning": the committed gains re-flown, and the verb.
+"""docs/experiments.md, Baseline tuning, measured: the committed gains re-flown; the verb.
 
 The committed ``src/controller_fmu/data/baseline_gains.json`` records, per baseline, the
 tuning-flight scores of its placeholders and of its best admissible gains (section
 ``tuning``). Here the committed gains (and the placeholders) are flown again on the
-README's tuning flight (the upward spiral of ``TUNING_FLIGHT``, 15 s and 30 s, MFISMC
+page's tuning flight (the upward spiral of ``TUNING_FLIGHT``, 15 s and 30 s, MFISMC
 attitude loop) and on the 1 m hover-step check, with the code of
 ``orchestrator/study/tune_baselines/``, on a fresh build; the recorded J values
-and the README's BS 0.0642 → 0.0602 m, SMC 0.0614 → 0.0463 m must come out.
+and the page's BS 0.0642 → 0.0602 m, SMC 0.0614 → 0.0463 m must come out.
 
 The PID's committed gains are its placeholders ("PID keeps its placeholders"), and they
 do **not** pass the hover check: a rotor saturates in 180 steps, all in the first 0.62 s
-of the 1 m step. The record says so and the test holds it; the README's "every candidate
+of the 1 m step. The record says so and the test holds it; the page's "every candidate
 must first pass" is true of the candidates, not of the placeholders the never-detune
 rule falls back to (their score is the tuning flight alone).
 
@@ -30,15 +30,18 @@ from numpy.testing import assert_allclose
 from orchestrator.study import tune_baselines as tb
 from orchestrator.study.executor import Executor
 
-from .conftest import assert_rounds_to, quadfmu
+from .conftest import held_in, quadfmu
+
+#: the figures of this module are stated in docs/experiments.md, Results measured here
+assert_rounds_to = held_in("docs/experiments.md")
 
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
-T_END = 15.0  # README: "15 s"
+T_END = 15.0  # the page: "15 s"
 #: the recorded J and RMS values are rounded to 7 decimals (tune_baselines.tune)
 REC_ATOL = 1e-7
-#: README: law -> (J placeholders, J tuned) [m]
-README_J = {"bs": ("0.0642", "0.0602"), "smc": ("0.0614", "0.0463")}
+#: the page: law -> (J placeholders, J tuned) [m]
+STATED_J = {"bs": ("0.0642", "0.0602"), "smc": ("0.0614", "0.0463")}
 
 
 def _sets(doc):
@@ -103,9 +106,9 @@ def test_recorded_tuned_scores_reproduce(committed, reflown, law):
     assert r["J"]["J"] < ph["J"]["J"] and r["J2x"]["J"] < ph["J2x"]["J"]
 
 
-@pytest.mark.parametrize("law", list(README_J))
+@pytest.mark.parametrize("law", list(STATED_J))
 def test_readme_tuning_result(reflown, law):
-    before, after = README_J[law]
+    before, after = STATED_J[law]
     assert_rounds_to(reflown[(law, "placeholder")]["J"]["J"], before, f"{law} J placeholders [m]")
     assert_rounds_to(reflown[(law, "committed")]["J"]["J"], after, f"{law} J tuned [m]")
 
@@ -127,7 +130,7 @@ def test_hover_check_of_the_committed_and_placeholder_sets(committed, reflown, l
     assert ck["dist"] < tb.CHECK_TOL  # every committed set arrives within 5 cm
     if law == "pid":
         # the committed PID set is its placeholders: a rotor saturates (in the step's
-        # first 0.62 s), as recorded; the README's "every candidate must pass" does not
+        # first 0.62 s), as recorded; the page's "every candidate must pass" does not
         # hold for the placeholders the never-detune rule keeps
         assert not ck["ok"] and ck["saturated"] == 180
     else:

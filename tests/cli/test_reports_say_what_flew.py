@@ -198,7 +198,7 @@ def test_an_fmu_without_the_roles_ports_is_refused_before_the_run(fmu_dir, tmp_p
 
 @pytest.mark.slow
 def test_a_pid_run_is_tabled_against_the_papers_pid_row(fmu_dir, tmp_path):
-    """README/issue: after --position pid the report compares with the paper's PID row."""
+    """docs/cli.md: after --position pid the report compares with the paper's PID row."""
     out = tmp_path / "pid"
     proc = quadfmu("simulate", "--fmu-dir", fmu_dir, "--position", "pid", "--out", out)
     assert proc.returncode == 0, proc.stderr

@@ -44,3 +44,18 @@ def test_readme_python_api(tmp_path):
     assert out["names"][0] == "time" and out["has_z"] and out["finite"]
     assert out["time"] == [k * 1e-3 for k in range(21)]  # t_k = t0 + k*h, from the integer k
     assert out["missing"] and "no_such_thing" in out["missing"]
+
+
+def test_the_readme_shows_the_api_tested_here():
+    """The script above is the README's "Python API" block, shortened to 20 ms: the block
+    must keep the import and the call it runs (an edit of one without the other fails)."""
+    import re
+
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    m = re.search(r"^## Python API\n\n```python\n(.*?)^```", text, re.M | re.S)
+    assert m, "README.md has no '## Python API' section opening with a python block"
+    block = m.group(1)
+    assert "from orchestrator import master" in block
+    call = 'master.run("assemblies/paper.toml", params={"plant.m": 1.6}, t_end='
+    assert call in block and call in SCRIPT.replace("sys.argv[1]", '"assemblies/paper.toml"')
+    assert 'rec["time"], rec["plant.z"]' in block

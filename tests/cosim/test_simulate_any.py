@@ -1,9 +1,10 @@
 """Issue 11, point 6: ``quadfmu simulate`` on any assembly and any record list.
 
 Through the CLI in a subprocess: an assembly of non-quadrotor FMUs (every type, an FMU
-that ends the simulation, a C FMU that warns) and the paper's assembly with the README's
-``[record]`` example. Metrics that the roles or the record do not allow are left out
-before the run, with the reason in metrics.json, report.md and on stderr.
+that ends the simulation, a C FMU that warns) and the paper's assembly with the
+``[record]`` example of docs/cosim.md, The assembly file. Metrics that the roles or the
+record do not allow are left out before the run, with the reason in metrics.json,
+report.md and on stderr.
 """
 
 from __future__ import annotations

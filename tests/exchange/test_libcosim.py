@@ -18,10 +18,10 @@ trajectory is evaluated at) from ours at about a quarter of them. The trajectory
 differ (by 1e-16) only at those steps (checked below), and the plant integrates over an h
 that is an ulp off; the loop carries these to a few 1e-15 after 2 s.
 
-The README (Interpretation, FMI and tools) states "libcosim agrees with our Jacobi run to
-4e-15 on every plant state": every state output (position, angles, velocities, body
-rates, and the measured angles and rates) is held at 4.5e-15, the largest value that
-still reads 4e-15 (measured worst: 3.77e-15, on q). The outputs computed from the
+docs/hosts.md, The whole assembly in another tool, states "libcosim ... agrees with our
+Jacobi run to 4e-15 on every plant state": every state output (position, angles,
+velocities, body rates, and the measured angles and rates) is held at 4.5e-15, the largest value
+that still reads 4e-15 (measured worst: 3.77e-15, on q). The outputs computed from the
 states carry that further and have their own bounds, about twice the measured worst:
 rotor speeds (square roots of the allocation, up to 1000 rad/s) 4.8e-12 rad/s,
 applied thrust and torques 6.6e-14.
@@ -62,7 +62,7 @@ PARAMS = {
     "plant.seed": 7,
 }
 
-#: README: "to 4e-15 on every plant state" (4.5e-15 is the largest value reading 4e-15)
+#: docs/hosts.md: "to 4e-15 on every plant state" (4.5e-15 is the largest value reading 4e-15)
 STATE_TOL = 4.5e-15
 
 #: Plant outputs by class, with the absolute tolerance (see the module docstring).

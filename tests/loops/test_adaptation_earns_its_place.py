@@ -6,8 +6,8 @@ Seed 0, the paper's scenario for 20 s, adaptation off and on: the frozen network
 frozen and the controller sags below the reference; the adapting one learns most of
 the missing force in F̂_z and removes most of the sag.
 
-The README's figures of this case (100 s, mean over RBF seeds 0–2: F̂_z = 2.44 m/s²,
-100 % of the need, e_z 0.0487 → 0.0286 m) are held by
+The figures of this case in docs/experiments.md (100 s, mean over RBF seeds 0–2:
+F̂_z = 2.44 m/s², 100 % of the need, e_z 0.0487 → 0.0286 m) are held by
 ``tests/claims/test_compare_claims.py`` through ``quadfmu compare --scenario mass-20``;
 this test only checks the mechanism, with margins stated against what it measured.
 """

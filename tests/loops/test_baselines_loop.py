@@ -33,7 +33,7 @@ def hover_runs(fmu_dir):
 
 def test_hover_targets_are_1m_from_the_plants_start(built_fmus):
     """START is the built plant's default initial position, so this module's hover step is
-    1 m long; so is the tuning's stability check (README "Baseline tuning": a 1 m
+    1 m long; so is the tuning's stability check (docs/experiments.md, Baseline tuning: a 1 m
     hover-step check) from the tuning flight's initial position."""
     from fmpy import read_model_description
 

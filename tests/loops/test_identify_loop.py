@@ -2,8 +2,8 @@
 (T1 = 3 s, experiment 0 and one MFISMC iteration, which does not converge at ε = 1e-2).
 
 It checks the verb's files, numbering and sample accounting, and that even this short
-run identifies G near diag(1/J). The README's figures (the 20 s run, converged after 2
-iterations) are held by ``tests/claims/test_identify_claims.py``.
+run identifies G near diag(1/J). The figures of docs/experiments.md (the 20 s run,
+converged after 2 iterations) are held by ``tests/claims/test_identify_claims.py``.
 """
 
 from __future__ import annotations
