@@ -208,6 +208,7 @@ def _run_info(args, checked, wall, outcome, failed) -> dict:
 
 def cmd_simulate(args) -> int:
     """``quadfmu simulate``; SIGINT and SIGTERM stop the run at the next step."""
+    from orchestrator import signals
     from orchestrator.cosim import master
 
     flag = master.StopFlag()
@@ -216,10 +217,10 @@ def cmd_simulate(args) -> int:
     def second(signum):
         for tee in tees:
             tee.stream.close()
-        print(f"quadfmu: {master.signal_name(signum)} again: stopped at once",
+        print(f"quadfmu: {signals.signal_name(signum)} again: stopped at once",
               file=sys.stderr)
 
-    with master.stop_on_signals(flag, on_second=second):
+    with signals.stop_on_signals(flag, on_second=second):
         try:
             return _simulate(args, flag, tees)
         except OSError as e:
@@ -237,9 +238,9 @@ def _write_failure(verb: str, e: OSError) -> int:
 
 
 def _interrupted(flag, at) -> int:
-    from orchestrator.cosim import master
+    from orchestrator import signals
 
-    name = master.signal_name(flag.signal)
+    name = signals.signal_name(flag.signal)
     print(f"quadfmu: interrupted ({name}) at t = {at!r} s", file=sys.stderr)
     return 128 + flag.signal
 
@@ -269,6 +270,7 @@ def _simulate(args, flag, tees) -> int:
 
 def _simulate_into(args, flag, tees, checked, plan, out: Path) -> int:
     """The part of ``simulate`` that writes into ``out`` (it holds the folder's lock)."""
+    from orchestrator import signals
     from orchestrator.cosim import assembly as asm
     from orchestrator.cosim import master
     from orchestrator.study import report
@@ -292,7 +294,7 @@ def _simulate_into(args, flag, tees, checked, plan, out: Path) -> int:
         info["report_every_nth_row"] = every
     interrupted = outcome is not None and outcome.interrupted
     if interrupted:
-        name = master.signal_name(outcome.interrupted)
+        name = signals.signal_name(outcome.interrupted)
         info["interrupted"] = f"{name} at t = {outcome.ended_at!r} s"
     report.simulate_report(rec, out, info, plan=plan)
     print(f"wrote {out}/result.csv, metrics.json, report.md ({rows} rows, {wall:.1f} s)")
@@ -373,6 +375,7 @@ def _run_verb(args) -> int:
     work done is its own (``sweep`` keeps every finished run); the exit status is 130
     (SIGINT) or 143 (SIGTERM).
     """
+    from orchestrator import signals
     from orchestrator.cosim import master
 
     def second(signum):
@@ -381,10 +384,10 @@ def _run_verb(args) -> int:
 
         pass_on(signum)  # a step of reproduce ends at once too
         remove_scratch()
-        print(f"quadfmu: {master.signal_name(signum)} again: stopped at once",
+        print(f"quadfmu: {signals.signal_name(signum)} again: stopped at once",
               file=sys.stderr)
 
-    with master.interrupt_on_signals(on_second=second) as flag:
+    with signals.interrupt_on_signals(on_second=second) as flag:
         try:
             code = args.func(args)
         except master.Interrupted as e:
@@ -394,7 +397,7 @@ def _run_verb(args) -> int:
             return _write_failure(args.verb, e)
         if flag.signal and code == 0:  # after the last flight: the work is complete
             print(f"quadfmu: {args.verb}: interrupted "
-                  f"({master.signal_name(flag.signal)}) as it finished",
+                  f"({signals.signal_name(flag.signal)}) as it finished",
                   file=sys.stderr)
             return 128 + flag.signal
         return code

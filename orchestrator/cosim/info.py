@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from orchestrator.cosim.fmu import fmu_info
+from orchestrator.cosim.description.model import fmu_info
 
 
 def _feeds(info, name: str) -> str:
@@ -18,7 +18,7 @@ def _feeds(info, name: str) -> str:
 
 
 def _binaries(info) -> str:
-    from orchestrator.cosim.fmu import FMUFormatError, check_runnable
+    from orchestrator.cosim.description.model import FMUFormatError, check_runnable
 
     listed = ", ".join(sorted(p for p, files in info.binaries.items() if files)) or "none"
     try:

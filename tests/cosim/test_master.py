@@ -30,7 +30,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 
-from orchestrator.cosim import fmu as fmu_module  # noqa: E402
+from orchestrator.cosim import instance as fmu_module  # noqa: E402
+from orchestrator.cosim import registry  # noqa: E402
+from orchestrator.cosim.description import pythonfmu  # noqa: E402
 from orchestrator.cosim.master import (  # noqa: E402
     RunOptions,
     SimulationError,
@@ -498,7 +500,7 @@ def assert_released(spy: FMICalls, failed: str, call: str, status: int, initiali
             else:
                 assert tail[-1] == "fmi2FreeInstance", (name, calls[-4:])
                 assert "fmi2Terminate" not in [c[0] for c in calls], (name, calls)
-    assert not fmu_module._log_sinks  # every instance let go of its logger
+    assert not registry.LOG_SINKS  # every instance let go of its logger
 
 
 @pytest.mark.parametrize(("mode", "status"), [(0, "Discard"), (1, "Fatal")])
@@ -710,14 +712,15 @@ def test_python_level_failure_becomes_simulation_error(fmus, monkeypatch):
     err = info.value
     assert err.component == "p" and err.time == 0.0 and "ValueError: boom" in str(err)
     assert len(err.result) == 0 and err.result.dtype.names[0] == "time"
-    assert not fmu_module._log_sinks
+    assert not registry.LOG_SINKS
 
 
 def test_exit_hook_for_pythonfmu_state_is_harmless_mid_process(fmus):
     """The atexit hook that releases pythonfmu's interpreter state in order (see
-    orchestrator.cosim.fmu) may run while libraries stay loaded: later runs still work."""
+    orchestrator.cosim.description.pythonfmu) may run while libraries stay loaded: later
+    runs still work."""
     first = run(chain(fmus, n=3))
-    assert any("QfTestSource" in p for p in fmu_module._library_paths)
-    fmu_module._release_pythonfmu_states()
+    assert any("QfTestSource" in p for p in registry.PYTHONFMU_LIBRARIES)
+    pythonfmu.release_pythonfmu_states()
     again = run(chain(fmus, n=3))
     assert_records_equal(first, again)

@@ -15,7 +15,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 
+from orchestrator import signals  # noqa: E402
 from orchestrator.cosim import master  # noqa: E402
+from orchestrator.cosim.observers import record_buffer  # noqa: E402
 from orchestrator.cosim.record import CSVStream, read_csv, write_csv  # noqa: E402
 from orchestrator.cosim.system.errors import AssemblyError  # noqa: E402
 from orchestrator.cosim.system.model import (  # noqa: E402
@@ -48,7 +50,7 @@ def _chain(fmus, t_end=0.05):
 def test_chunk_boundaries_change_nothing(fmus, monkeypatch, tmp_path):
     checked = master.prepare(_chain(fmus), master.RunOptions())
     whole = master.execute(checked).record
-    monkeypatch.setattr(master, "CHUNK_ROWS", 7)
+    monkeypatch.setattr(record_buffer, "CHUNK_ROWS", 7)
     chunks = []
     outcome = master.execute(checked, sink=chunks.append)
     assert len(chunks) > 5 and max(len(c) for c in chunks) <= 7
@@ -92,11 +94,12 @@ def test_a_10_gb_record_is_refused_before_instantiation(fmus, tmp_path, monkeypa
 
 
 def test_interrupt_on_signals_inside_a_run_stops_at_a_step_boundary(fmus, monkeypatch):
-    """A signal while a step loop runs (raised here from the sink, in the main thread
-    between two chunks) only sets PROCESS_STOP: the loop stops at its next step, the
-    instances are freed, and run() raises Interrupted with the rows recorded; no FMU
-    status is involved. Outside a run the same handler raises at once."""
-    monkeypatch.setattr(master, "CHUNK_ROWS", 7)
+    """A signal while a step loop that reads the host's flag runs (raised here from the
+    sink, in the main thread between two chunks) only sets that flag: the loop stops at
+    its next step, the instances are freed, and run() raises Interrupted with the rows
+    recorded; no FMU status is involved. Outside a run the same handler raises at once.
+    A run given no flag is not stopped by it: the library keeps no process-wide flag."""
+    monkeypatch.setattr(record_buffer, "CHUNK_ROWS", 7)
     checked = master.prepare(_chain(fmus), master.RunOptions())
     before = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
     sent = []
@@ -106,16 +109,18 @@ def test_interrupt_on_signals_inside_a_run_stops_at_a_step_boundary(fmus, monkey
             sent.append(len(chunk))
             signal.raise_signal(signal.SIGTERM)
 
-    with master.interrupt_on_signals() as flag:
-        outcome = master.execute(checked, sink=sink)
+    with signals.interrupt_on_signals() as flag:
+        outcome = master.execute(checked, sink=sink, stop=flag)
         assert flag.signal == signal.SIGTERM and outcome.interrupted == signal.SIGTERM
         assert 7 <= len(outcome.record) < 51 and outcome.ended_at < 0.05
+        assert flag.main_loops == 0  # execute left the flag
         with pytest.raises(master.Interrupted, match=r"interrupted \(SIGTERM\) at t = 0.0 s") \
                 as caught:
-            master.run(_chain(fmus))  # the flag is still set: stops before the first step
+            master.run(_chain(fmus), stop=flag)  # still set: stops before the first step
         assert caught.value.signal == signal.SIGTERM and len(caught.value.result) == 1
-    assert master.PROCESS_STOP.signal == 0  # cleared on exit
-    with master.interrupt_on_signals(), pytest.raises(master.Interrupted) as now:
+        whole = master.execute(checked)  # no flag given: nothing stops it
+        assert whole.interrupted == 0 and len(whole.record) == checked.n_steps + 1
+    with signals.interrupt_on_signals(), pytest.raises(master.Interrupted) as now:
         signal.raise_signal(signal.SIGINT)
     assert now.value.signal == signal.SIGINT and now.value.time is None
     assert (signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)) == before
