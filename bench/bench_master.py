@@ -48,8 +48,11 @@ output names it), and both trees fly the same files. The build is pythonfmu's pa
 those three scripts plus a rewrite of their ``modelDescription.xml``; it holds none of the
 master's code, so one set of files keeps the FMUs out of the comparison: a difference is
 the master's. The overhead is a small difference of two large figures (about 0.5 of
-8 us per FMU-step here): its ratio is noisy on a busy machine; look at the floors (the
-same FMUs, the same code: they should agree) to judge the noise, and raise ``--repeat``.
+6 us per FMU-step here): its ratio is noisy on a busy machine. To judge the noise, look at
+the floors (the same FMUs, the same code: their ratio should be 1) and the overhead's
+quartiles, or compare a tree with itself (``bench_master.py OLD OLD``: any ratio away
+from 1 is noise); raise ``--repeat`` and ``--pairs`` and measure on a quiet machine before
+reading a ratio within a few per cent.
 """
 
 from __future__ import annotations
@@ -170,11 +173,15 @@ def report_one(tree: Path, samples: dict[str, list[float]], args: argparse.Names
           f"FMU-step (naive: {per_fmu_step_us(naive_over):.2f} us)")
 
 
-def summary(samples: dict[str, list[float]]) -> tuple[float, float, float]:
-    """(master, floor, overhead) medians, seconds per step."""
+def summary(samples: dict[str, list[float]]) -> tuple[float, float, float, float, float]:
+    """(master, floor, overhead) medians and the overhead's quartiles, seconds per step."""
     over = [m - f for m, f in zip(samples["master"], samples["floor"], strict=True)]
+    if len(over) > 1:
+        q1, _, q3 = statistics.quantiles(over, n=4, method="inclusive")
+    else:
+        q1 = q3 = over[0]
     return (statistics.median(samples["master"]), statistics.median(samples["floor"]),
-            statistics.median(over))
+            statistics.median(over), q1, q3)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -227,11 +234,12 @@ def main(argv: list[str] | None = None) -> None:
     print(f"  FMUs built once by {new / BUILDER}; both trees fly the same files")
     figures = {}
     for label, tree in trees.items():
-        master, floor, over = figures[label] = summary(pooled[label])
+        master, floor, over, q1, q3 = figures[label] = summary(pooled[label])
         print(f"  {label} {tree}: master {per_fmu_step_us(master):6.3f}  floor "
               f"{per_fmu_step_us(floor):6.3f}  overhead (master - floor) "
-              f"{per_fmu_step_us(over):6.3f}")
-    (mo, fo, oo), (mn, fn, on) = figures["old"], figures["new"]
+              f"{per_fmu_step_us(over):6.3f}  (quartiles {per_fmu_step_us(q1):.3f}, "
+              f"{per_fmu_step_us(q3):.3f})")
+    (mo, fo, oo, *_), (mn, fn, on, *_) = figures["old"], figures["new"]
     print(f"  new/old: overhead {on / oo:.3f}, master {mn / mo:.3f} (floor {fn / fo:.3f})")
 
 
