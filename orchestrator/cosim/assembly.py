@@ -8,7 +8,8 @@ Import from the new modules: :mod:`~orchestrator.cosim.system.model`,
 module; the description names (``FMUFormatError`` ...) were re-exported and stay so.
 """
 
-from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, coerce_value, fmu_info
+from orchestrator.cosim.description.model import FMUFormatError, FMUInfo, fmu_info
+from orchestrator.cosim.instance import coerce_value
 from orchestrator.cosim.system.checks import CheckedAssembly, check_assembly, is_glob, time_grid
 from orchestrator.cosim.system.errors import AssemblyError
 from orchestrator.cosim.system.lookup import fmu_build, fmu_places, locate_fmu

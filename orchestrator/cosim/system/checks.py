@@ -26,7 +26,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
 
-from orchestrator.cosim.fmu import FMUInfo
+from orchestrator.cosim.description.model import FMUInfo
 from orchestrator.cosim.system.errors import AssemblyError, suggest
 from orchestrator.cosim.system.graph import PortOp, find_loop, format_loop, propagation
 from orchestrator.cosim.system.lookup import component_info, fmu_build, fmu_places, locate_fmu

@@ -11,7 +11,7 @@ import os
 from pathlib import Path
 from typing import Protocol
 
-from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, fmu_info
+from orchestrator.cosim.description.model import FMUFormatError, FMUInfo, fmu_info
 from orchestrator.cosim.system.errors import AssemblyError, suggest
 
 __all__ = ["FMUFolder", "component_info", "fmu_build", "fmu_places", "locate_fmu"]

@@ -21,8 +21,8 @@ import zlib
 from collections.abc import Iterable
 from pathlib import Path
 
-from orchestrator.cosim.archive import ArchiveError, Limit, check_archive, unpack
-from orchestrator.cosim.archive import parse as parse_limit
+from orchestrator.cosim.description.archive import ArchiveError, Limit, check_archive, unpack
+from orchestrator.cosim.description.archive import parse as parse_limit
 from orchestrator.cosim.files import atomic_write_json
 from orchestrator.cosim.system.errors import AssemblyError
 from orchestrator.cosim.system.ssp_format import SSD_NAME
@@ -213,7 +213,7 @@ def extract(path: Path, cache_dir: Path | None) -> tuple[Path, bool]:
 
     An entry found there is used only when it holds exactly this archive
     (:func:`_verify`); otherwise it is extracted afresh and replaces it. The archive is
-    checked against the limits of :mod:`orchestrator.cosim.archive` before and while
+    checked against the limits of :mod:`orchestrator.cosim.description.archive` before and while
     unpacking. The entry is held (a shared lock) until this process exits; the cache is
     then cleaned (:func:`clean_cache`).
     """

@@ -22,9 +22,9 @@ from pathlib import Path, PurePosixPath
 from urllib.parse import unquote, urlparse
 from xml.etree import ElementTree as ET
 
-from orchestrator.cosim.archive import LIMITS, ArchiveError, check_xml
-from orchestrator.cosim.archive import limits as archive_limits
-from orchestrator.cosim.fmu import FMUFormatError, FMUInfo, fmu_info
+from orchestrator.cosim.description.archive import LIMITS, ArchiveError, check_xml
+from orchestrator.cosim.description.archive import limits as archive_limits
+from orchestrator.cosim.description.model import FMUFormatError, FMUInfo, fmu_info
 from orchestrator.cosim.system.checks import check_assembly
 from orchestrator.cosim.system.errors import AssemblyError
 from orchestrator.cosim.system.model import (
@@ -269,7 +269,7 @@ class _Reader:
 
     def xml(self, path: Path, name: str) -> bytes:
         """An XML file of the archive: within the XML limit, UTF-8 (SSP 1.0 requires it),
-        no entity and no external DTD (:func:`orchestrator.cosim.archive.check_xml`)."""
+        no entity and no external DTD (:func:`orchestrator.cosim.description.archive.check_xml`)."""
         lim = archive_limits()
         try:
             if path.stat().st_size > lim.xml:

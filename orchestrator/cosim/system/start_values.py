@@ -13,7 +13,8 @@ import re
 from collections.abc import Mapping, Sequence
 from types import MappingProxyType
 
-from orchestrator.cosim.fmu import FMUInfo, coerce_value
+from orchestrator.cosim.description.model import FMUInfo
+from orchestrator.cosim.instance import coerce_value
 from orchestrator.cosim.system.errors import AssemblyError, suggest
 from orchestrator.cosim.system.model import Component, ParamValue
 
