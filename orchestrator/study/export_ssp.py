@@ -1,7 +1,8 @@
 """``quadfmu export-ssp``: write an assembly (and its FMUs) as an SSP 1.0 archive.
 
 ``quadfmu simulate --assembly FILE.ssp`` runs such an archive, or one written by another
-tool (:func:`orchestrator.cosim.ssp.read_ssp`; the supported subset is in ``docs/ssp.md``).
+tool (:func:`orchestrator.cosim.system.ssp_reader.read_ssp`; the supported subset is in
+``docs/ssp.md``).
 """
 
 from __future__ import annotations

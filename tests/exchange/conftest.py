@@ -9,7 +9,7 @@ import pytest
 
 @pytest.fixture(scope="session", autouse=True)
 def ssp_cache(tmp_path_factory):
-    """Point ``QUADFMU_CACHE`` (orchestrator.cosim.ssp.cache_root) at a temp folder."""
+    """Point ``QUADFMU_CACHE`` (orchestrator.cosim.system.ssp_cache.cache_root) at a temp folder."""
     folder = tmp_path_factory.mktemp("quadfmu-cache")
     old = os.environ.get("QUADFMU_CACHE")
     os.environ["QUADFMU_CACHE"] = str(folder)
