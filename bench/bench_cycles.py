@@ -109,7 +109,7 @@ def child(fmu_path: str, mode: str) -> int:
 
     ``mode`` is ``clean``, ``misuse`` or ``abandon``; with a ``+finalize`` suffix the
     process calls pythonfmu's ``finalizePythonInterpreter`` from an atexit handler, as
-    ``orchestrator.cosim.fmu`` and the test driver do.
+    ``orchestrator.cosim.description.pythonfmu`` and the test driver do.
     """
     mode, _, extra = mode.partition("+")
     md = read_model_description(fmu_path)

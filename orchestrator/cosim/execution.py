@@ -5,7 +5,7 @@ out, the instances made (released on every path), the start run, the plan of the
 ordering driven block by block by the one step loop, and every failure turned into a
 :class:`SimulationError` carrying the rows reached. Nothing here is process-wide: a run
 stops only on the :class:`StopFlag` it is given. The timing and the record's rows are
-stated in docs/cosim.md (The master's contract; Record).
+stated in docs/cosim.md (The master's contract; Record: rows and columns).
 """
 
 from __future__ import annotations
@@ -113,7 +113,7 @@ class SimulationError(RuntimeError):
     reason : str
         The FMU's logged reason, or the Python error.
     result : numpy.ndarray
-        The structured record of the rows reached (docs/cosim.md, Record).
+        The structured record of the rows reached (docs/cosim.md, Record: rows and columns).
     """
 
     def __init__(
@@ -144,7 +144,7 @@ class Outcome:
     Attributes
     ----------
     record : numpy.ndarray
-        The structured record (docs/cosim.md, Record).
+        The structured record (docs/cosim.md, Record: rows and columns).
     warnings : tuple of StatusWarning
         Every fmi2Warning an FMU returned (the run went on).
     ended_by : str or None

@@ -4,8 +4,9 @@
 one :class:`RunOptions`, checks, runs and returns the record; :func:`prepare` is the
 first half (a :class:`CheckedAssembly`, nothing instantiated), :func:`simulate` and
 :func:`execute` (:mod:`orchestrator.cosim.execution`) the second. The timing, the start
-and the record's rows are stated once, in docs/cosim.md (The master's contract; Record);
-what moved where in issue 19 is in docs/cosim.md (Python API: what changed).
+and the record's rows are stated once, in docs/cosim.md (The master's contract; Record:
+rows and columns); what moved where in issue 19 is in docs/cosim.md (Python API: what
+changed).
 """
 
 from __future__ import annotations
@@ -203,7 +204,7 @@ def run(
     -------
     numpy.ndarray
         Structured array, fields ``time`` and ``component.output`` (docs/cosim.md,
-        Record).
+        Record: rows and columns).
 
     Raises
     ------

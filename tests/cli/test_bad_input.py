@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from orchestrator import cli
-from orchestrator.cosim import fmu as fmu_module
+from orchestrator.cosim import instance as fmu_module
 
 REPO = Path(__file__).resolve().parents[2]
 FMUS = REPO / "fmus"

@@ -23,14 +23,14 @@ import numpy as np
 import pytest
 import pythonfmu.builder  # noqa: F401  (first: an FMU run in this process would shadow it)
 
-from orchestrator.cosim import archive as archive_mod
-from orchestrator.cosim.fmu import (
+from orchestrator.cosim.description import (
     FMUFormatError,
     check_runnable,
     extract_fmu,
     extraction_root,
     fmu_info,
 )
+from orchestrator.cosim.description import archive as archive_mod
 from orchestrator.cosim.master import RunOptions, prepare
 from orchestrator.cosim.system import ssp_cache
 from orchestrator.cosim.system import ssp_reader as ssp_mod

@@ -13,7 +13,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "fmu_src"))
 
 import qf_test_build  # noqa: E402
 
-from orchestrator.cosim.fmu import fmu_info, read_interval_outputs  # noqa: E402
+from orchestrator.cosim.description import fmu_info, read_interval_outputs  # noqa: E402
 from orchestrator.cosim.record import read_csv, read_npz, write_csv, write_npz  # noqa: E402
 from orchestrator.cosim.system.checks import check_assembly, time_grid  # noqa: E402
 from orchestrator.cosim.system.errors import AssemblyError  # noqa: E402

@@ -23,9 +23,9 @@ from hypothesis import HealthCheck, Phase, given, settings
 from hypothesis import seed as hypothesis_seed
 from hypothesis import strategies as st
 
-from orchestrator.cosim import fmu as fmu_module
+from orchestrator.cosim import instance as fmu_module
 from orchestrator.cosim import master
-from orchestrator.cosim.fmu import FMUFormatError
+from orchestrator.cosim.description import FMUFormatError
 from orchestrator.cosim.system.errors import AssemblyError
 from orchestrator.cosim.system.toml_reader import read_toml as load_assembly
 from orchestrator.study.verbs import parse_sets

@@ -17,8 +17,14 @@ from pathlib import Path
 
 import pytest
 
-from orchestrator.cosim import fmu as fmu_module
-from orchestrator.cosim.fmu import FMUInfo, extraction_root, resource_location, uri_safe
+from orchestrator.cosim.description import (
+    FMUInfo,
+    extraction_root,
+    fmu_info,
+    resource_location,
+    uri_safe,
+)
+from orchestrator.cosim.instance import FMUInstance
 
 REPO = Path(__file__).resolve().parents[2]
 PLANT = REPO / "fmus" / "QuadrotorPlant.fmu"
@@ -106,9 +112,9 @@ def test_plain_fmpy_under_such_a_tmpdir(tmp_path):
 
 @pytest.mark.skipif(not PLANT.exists(), reason="fmus/ not built")
 def test_sys_path_does_not_grow_over_20_cycles():
-    info = fmu_module.fmu_info(PLANT)
+    info = fmu_info(PLANT)
     before = len(sys.path)
     for _ in range(20):
-        with fmu_module.FMUInstance("plant", info) as inst:
+        with FMUInstance("plant", info) as inst:
             inst.setup_experiment(0.0, 1.0)
     assert len(sys.path) <= before + 1

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 
 from orchestrator.cosim import master
-from orchestrator.cosim.fmu import read_interval_outputs
+from orchestrator.cosim.description import read_interval_outputs
 from orchestrator.cosim.system.load import load_assembly
 from orchestrator.cosim.system.model import Assembly, Component, Experiment
 from orchestrator.cosim.system.ssp_writer import write_ssp

@@ -16,7 +16,7 @@ import sys
 import numpy as np
 import pytest
 
-from orchestrator.cosim.fmu import fmu_info
+from orchestrator.cosim.description import fmu_info
 from orchestrator.study import regress
 
 DATA = regress.DATA

@@ -336,7 +336,7 @@ def release_pythonfmu(binaries: Path) -> None:
     and its ``finalizePythonInterpreter`` run in the wrong order (a use after free
     that can abort the process: "corrupted double-linked list"). Calling the
     exported function first, while Python still runs, leaves nothing for the late
-    call. ``orchestrator.cosim.fmu`` does the same from an atexit hook.
+    call. ``orchestrator.cosim.description.pythonfmu`` does the same from an atexit hook.
     """
     for lib_path in binaries.rglob("*.so"):
         try:

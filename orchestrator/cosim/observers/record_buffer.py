@@ -1,4 +1,4 @@
-"""The record of a run, kept in chunks as the steps go (docs/cosim.md, Record).
+"""The record of a run, kept in chunks as the steps go (docs/cosim.md, Record: rows and columns).
 
 The step loop copies row k (the exchanged values at t_k) into a preallocated float64
 block of :data:`CHUNK_ROWS` rows plus one carried over; a full block becomes a chunk of
