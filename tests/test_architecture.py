@@ -113,7 +113,7 @@ def test_no_import_cycle():
 
 @pytest.mark.parametrize("room, forbidden", [
     ("orchestrator.cosim", ("orchestrator.study", "orchestrator.fmubuild", "orchestrator.cli",
-                            *BUNDLED)),
+                            "orchestrator.signals", *BUNDLED)),
     ("orchestrator.study", ("orchestrator.cli",)),
     ("orchestrator.fmubuild", ("orchestrator.study", "orchestrator.cli")),
     *[(b, ("orchestrator",)) for b in BUNDLED],
@@ -139,3 +139,43 @@ def test_the_check_sees_a_cycle_and_a_wrong_arrow():
             test_arrows_point_one_way("orchestrator.cosim", ("orchestrator.study",))
     finally:
         GRAPH = real
+
+
+#: The host side that may own the process: install signal handlers, end it at once.
+SIGNAL_OWNERS = ("orchestrator.signals", "orchestrator.cli")
+
+
+def _process_calls(path: Path) -> list[str]:
+    """``signal.signal(...)`` and ``os._exit(...)`` calls in a module (by attribute or by a
+    name imported from those modules)."""
+    tree = ast.parse(path.read_text(), filename=str(path))
+    bare = {a.asname or a.name for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)
+            and n.module in ("signal", "os") for a in n.names if a.name in ("signal", "_exit")}
+    found = []
+    for node in ast.walk(tree):
+        if not isinstance(node, ast.Call):
+            continue
+        f = node.func
+        if isinstance(f, ast.Attribute) and isinstance(f.value, ast.Name) and (
+                (f.value.id, f.attr) in (("signal", "signal"), ("os", "_exit"))):
+            found.append(f"{f.value.id}.{f.attr} at line {node.lineno}")
+        elif isinstance(f, ast.Name) and f.id in bare:
+            found.append(f"{f.id} at line {node.lineno}")
+    return found
+
+
+def test_signal_handlers_and_exit_only_beside_the_cli():
+    """The library installs no signal handler and never ends the process: only the CLI's
+    side (orchestrator/signals.py, cli.py) calls signal.signal or os._exit."""
+    bad = [f"{m}: {call}" for m, path in sorted(MODULES.items())
+           if m.startswith("orchestrator") and m not in SIGNAL_OWNERS
+           for call in _process_calls(path)]
+    assert not bad, "only the CLI's side may handle signals or exit:\n" + "\n".join(bad)
+    assert _process_calls(MODULES["orchestrator.signals"])  # the scan sees them
+
+
+def test_no_module_over_700_lines():
+    long = sorted(f"{m}: {n} lines" for m, path in MODULES.items()
+                  if m.startswith("orchestrator")
+                  and (n := len(path.read_text().splitlines())) > 700)
+    assert not long, "modules over 700 lines:\n" + "\n".join(long)
