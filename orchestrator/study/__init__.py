@@ -1,9 +1,15 @@
-"""The paper's studies: loops of master runs with parameter changes.
+"""The paper's studies: loops of master runs with parameter changes, one package or module
+per CLI verb.
 
-Each module that offers a CLI verb defines ``register(subparsers)``; the CLI
-collects them from :data:`VERBS`.
+Each verb (:data:`VERBS`) has an options dataclass (its flags generated from it by
+:mod:`orchestrator.study.verbs`), a ``run(options, stop=None)`` that does the work, and
+``register(subparsers)``, which adds the verb's flags and its ``cmd_*(args, stop=None)``.
+The CLI (:mod:`orchestrator.cli`) only parses and dispatches; it owns the signals and
+hands its stop object down. The verb ``tune-baselines`` lives in ``tune_baselines``,
+``export-ssp`` in ``export_ssp`` (a verb's ``-`` is a module's ``_``).
 """
 
-#: experiment modules with a CLI verb, in the order ``quadfmu --help`` lists them
-VERBS = ("identify", "compare", "tune_baselines", "sarsa", "export_ssp", "regress", "reproduce",
-         "packaged")
+#: the packages (or modules) of the verbs, in the order ``quadfmu --help`` lists them
+#: after ``build`` and ``info``
+VERBS = ("simulate", "identify", "compare", "tune_baselines", "tune", "export_ssp", "regress",
+         "reproduce", "fmus", "sweep")

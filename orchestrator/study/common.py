@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 
 from orchestrator import resources
@@ -49,12 +49,17 @@ class Flight:
         Keys of :data:`POSITION_FMUS` / :data:`ATTITUDE_FMUS`; None keeps the file's.
     params : Mapping
         ``{"component.parameter": value}`` applied after the swap.
-    t_end, dt : float or None
+    t_end, step : float or None
+        End time and communication step h, s (None: the assembly's).
     ordering : str or None
     fmu_dir : str or None
     record : tuple of str or None
     label : str
         Free text carried along (for tables and progress lines).
+
+    The overrides reach the master as one run request (:meth:`request`, a
+    :class:`~orchestrator.cosim.master.RunOptions`). ``dt=`` is a deprecated alias of
+    ``step=`` (DeprecationWarning), as in ``RunOptions``.
     """
 
     assembly: str = str(PAPER_ASSEMBLY)
@@ -62,11 +67,26 @@ class Flight:
     attitude: str | None = None
     params: Mapping = field(default_factory=dict)
     t_end: float | None = None
-    dt: float | None = None
+    step: float | None = None
     ordering: str | None = None
     fmu_dir: str | None = None
     record: tuple | None = None
     label: str = ""
+    dt: InitVar[float | None] = None
+
+    def __post_init__(self, dt):
+        if dt is not None:
+            from orchestrator.cosim.master import step_alias
+
+            object.__setattr__(self, "step", step_alias(self.step, dt, "Flight"))
+
+    def request(self, progress: bool = False):
+        """The run request of this flight (the FMU folder is the assembly's, applied by
+        :func:`build_assembly`)."""
+        from orchestrator.cosim.master import RunOptions
+
+        return RunOptions(params=dict(self.params) or None, t_end=self.t_end, step=self.step,
+                          ordering=self.ordering, record=self.record, progress=progress)
 
 
 def role_ports(role: str) -> tuple[tuple[str, ...], tuple[str, ...], dict]:
@@ -171,12 +191,23 @@ def build_assembly(f: Flight):
     return swap_roles(a, f.position, f.attitude)
 
 
-def fly(f: Flight, progress: bool = False):
-    """Run one flight; returns the record (raises SimulationError on failure)."""
+def fly(f: Flight, progress: bool = False, stop=None):
+    """Run one flight; returns the record.
+
+    ``stop`` (a :class:`~orchestrator.cosim.master.StopFlag`, e.g. the CLI's) is read once
+    per step; without one nothing stops the flight but its end.
+
+    Raises
+    ------
+    SimulationError
+        When the flight failed (``.result``: the rows recorded).
+    Interrupted
+        When ``stop`` stopped it.
+    """
     from orchestrator.cosim import master
 
-    return master.run(build_assembly(f), params=dict(f.params) or None, t_end=f.t_end,
-                      step=f.dt, ordering=f.ordering, record=f.record, progress=progress)
+    checked = master.prepare(build_assembly(f), f.request(progress))
+    return master.simulate(checked, progress=progress, stop=stop)
 
 
 def log(msg: str) -> None:

@@ -337,13 +337,20 @@ class Executor:
     plugins : sequence of distributed.WorkerPlugin
         Registered on every worker; in-process, their ``setup(None)`` runs here.
     options : ExecutorOptions, optional
+    stop : StopFlag, optional
+        The caller's stop object (the CLI's, :mod:`orchestrator.signals`). In-process,
+        each task is called as ``fn(item, stop=stop)`` (so a flight stops at its next step)
+        and no task starts once it is set (:class:`~orchestrator.cosim.master.Interrupted`
+        is raised); Dask workers keep their own handling, and the caller's wait on them
+        ends as the CLI's signal handling says (docs/cosim.md, Interruptions).
     """
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None,
                  retries: int = 2, plugins: Sequence = (), dashboard: bool = True,
-                 options: ExecutorOptions | None = None):
+                 options: ExecutorOptions | None = None, stop=None):
         self.options = options or ExecutorOptions(workers, scheduler, retries, dashboard)
         self.plugins = tuple(plugins)
+        self.stop = stop
         self.client = None
         self.cluster = None
         self._scratch: str | None = None
@@ -466,9 +473,14 @@ class Executor:
         """
         it = iter(items)
         if self.in_process:
+            stop = self.stop
             for i, x in enumerate(it):
+                if stop is not None and stop.signal:
+                    from orchestrator.cosim.master import Interrupted
+
+                    raise Interrupted(stop.signal)
                 try:
-                    yield i, Outcome(fn(x))
+                    yield i, Outcome(fn(x) if stop is None else fn(x, stop=stop))
                 except Exception as exc:  # a task's failure is its outcome
                     yield i, Outcome(error=exc)
             return

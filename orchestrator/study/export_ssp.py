@@ -12,20 +12,21 @@ from pathlib import Path
 from orchestrator.study.common import PAPER_ASSEMBLY
 
 
-def cmd_export_ssp(args) -> int:
+def cmd_export_ssp(args, stop=None) -> int:
     """Write the assembly, with the flags' swaps and overrides applied, as an SSP."""
     from orchestrator.cosim.system.errors import AssemblyError
     from orchestrator.cosim.system.load import load_assembly
     from orchestrator.cosim.system.ssp_writer import write_ssp
-    from orchestrator.study.verbs import apply_swaps, parse_sets, usage_error
+    from orchestrator.study.verbs import apply_swaps, run_options_from_args, usage_error
 
     try:
-        a = load_assembly(args.assembly, fmu_dir=args.fmu_dir, check=False)
+        request = run_options_from_args(args)
+        a = load_assembly(args.assembly, fmu_dir=request.fmu_dir, check=False)
         a = apply_swaps(a, args.position, args.attitude)
-        params = parse_sets(args.set)
-        if params:
-            a = a.with_parameters(params)
-        a = a.with_experiment(t_end=args.t_end, step=args.dt, ordering=args.ordering)
+        if request.params:
+            a = a.with_parameters(request.params)
+        a = a.with_experiment(t_end=request.t_end, step=request.step,
+                              ordering=request.ordering)
         out = write_ssp(a, Path(args.out))
     except (ValueError, OSError, AssemblyError) as exc:
         return usage_error(str(exc))

@@ -38,7 +38,7 @@ def _names(kind: str, suffix: str) -> str:
     return ", ".join(names) or "none"
 
 
-def cmd_fmus(args) -> int:
+def cmd_fmus(args, stop=None) -> int:
     """List the packaged FMUs, or copy them (``--copy DIR``); returns the exit code."""
     from orchestrator.study.verbs import usage_error
 

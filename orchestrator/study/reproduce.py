@@ -270,7 +270,9 @@ def _write_report(out: Path, opts: ReproduceOptions, done: list, total: float) -
     atomic_write(out / "summary.json", json.dumps(summary, indent=2) + "\n")
 
 
-def _cmd(args) -> int:
+def cmd_reproduce(args, stop=None) -> int:
+    """Run ``quadfmu reproduce`` (its steps are subprocesses: a signal reaches them as
+    :data:`orchestrator.study.verbs.CHILDREN` says)."""
     from orchestrator.study.verbs import new_out_dir, usage_error
 
     try:
@@ -291,4 +293,4 @@ def register(subparsers) -> None:
              "a reduced robustness study) into one report.md",
     )
     add_options(p, ReproduceOptions)
-    p.set_defaults(func=_cmd)
+    p.set_defaults(func=cmd_reproduce)

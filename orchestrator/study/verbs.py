@@ -98,10 +98,41 @@ def parse_sets(items) -> dict:
     return out
 
 
+class DeprecatedAlias(argparse.Action):
+    """A flag kept as an alias of another that says so on stderr (``--dt`` of ``--step``):
+    ``quadfmu: --dt is deprecated: use --step``, and a DeprecationWarning for a Python
+    caller of :func:`orchestrator.cli.main`. Giving both with different values is a usage
+    error naming both."""
+
+    def __init__(self, option_strings, dest, new_flag: str, **kw):
+        self.new_flag = new_flag
+        super().__init__(option_strings, dest, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        import warnings
+
+        print(f"quadfmu: {option_string} is deprecated: use {self.new_flag}", file=sys.stderr)
+        warnings.warn(f"{option_string} is deprecated: use {self.new_flag}",
+                      DeprecationWarning, stacklevel=2)
+        given = getattr(namespace, self.dest, None)
+        if given is not None and given != values:
+            parser.error(f"{self.new_flag} {given!r} and its deprecated alias "
+                         f"{option_string} {values!r} differ; give {self.new_flag} only")
+        setattr(namespace, self.dest, values)
+
+
+def add_step_argument(p, help: str = "communication step h, s (default: assembly)") -> None:
+    """``--step S``, and ``--dt S`` its deprecated alias (:class:`DeprecatedAlias`)."""
+    p.add_argument("--step", type=float, default=None, help=help)
+    p.add_argument("--dt", type=float, dest="step", action=DeprecatedAlias, new_flag="--step",
+                   help=argparse.SUPPRESS)
+
+
 def add_run_arguments(p, set_help: str) -> None:
-    """The options every verb that runs or writes an assembly shares."""
+    """The options every verb that runs or writes an assembly shares (read back as one
+    run request by :func:`run_options_from_args`)."""
     p.add_argument("--t-end", type=float, default=None, help="end time, s (default: assembly)")
-    p.add_argument("--dt", type=float, default=None, help="communication step, s")
+    add_step_argument(p)
     p.add_argument("--ordering", choices=["gauss-seidel", "jacobi"], default=None)
     p.add_argument("--position", default=None, metavar="|".join(sorted(POSITION_FMUS)) + "|FMU",
                    help="swap the position controller: one of ours by key, or an .fmu file "
@@ -111,6 +142,21 @@ def add_run_arguments(p, set_help: str) -> None:
                         "with the role's ports (docs/ports.md)")
     p.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help=set_help)
     p.add_argument("--fmu-dir", default=None, help="where to find the FMUs (default: assembly's)")
+
+
+def run_options_from_args(args):
+    """The run request the flags of :func:`add_run_arguments` give: a
+    :class:`~orchestrator.cosim.master.RunOptions` (``--set`` in ``params``).
+
+    Raises
+    ------
+    ValueError
+        For a malformed ``--set``.
+    """
+    from orchestrator.cosim.master import RunOptions
+
+    return RunOptions(params=parse_sets(args.set) or None, t_end=args.t_end, step=args.step,
+                      ordering=args.ordering, fmu_dir=args.fmu_dir)
 
 
 # -- flags from an options dataclass --------------------------------------------------

@@ -6,7 +6,8 @@ What used to grow with a run's length, each held here:
   about 1 kB per row written, never given back (a 1,000 s run peaked at 331 MB); the
   stream now formats a few dozen rows at a time;
 * the report's record: kept once, in an array allocated before the run and capped at
-  ``cli.REPORT_BUDGET``, instead of a list of chunks concatenated (twice the memory);
+  ``orchestrator.study.simulate.REPORT_BUDGET``, instead of a list of chunks
+  concatenated (twice the memory);
 * the figures: every curve is drawn through an envelope of at most ``2 * PLOT_BINS``
   points, and each figure is collected as soon as it is written.
 
@@ -27,9 +28,8 @@ import numpy as np
 import pytest
 from numpy.testing import assert_array_equal
 
-from orchestrator import cli
 from orchestrator.cosim import master, record
-from orchestrator.study import report
+from orchestrator.study import report, simulate
 
 REPO = Path(__file__).resolve().parents[2]
 HAVE_FMUS = (REPO / "fmus" / "QuadrotorPlant.fmu").exists()
@@ -154,10 +154,10 @@ def test_report_record_is_allocated_once_and_capped(t_end):
     bytes (plus one row), whatever the run's length; filled in order, every n-th row."""
     checked = master.prepare(REPO / "assemblies" / "paper.toml", master.RunOptions(t_end=t_end))
     rows = checked.n_steps + 1
-    every = max(1, -(-master.record_bytes(checked) // cli.REPORT_BUDGET))
-    tee = cli._Tee(_NoStream(), every, master.record_dtype(checked), rows)
+    every = max(1, -(-master.record_bytes(checked) // simulate.REPORT_BUDGET))
+    tee = simulate.Tee(_NoStream(), every, master.record_dtype(checked), rows)
     assert tee.buffer is not None
-    assert tee.buffer.nbytes <= cli.REPORT_BUDGET + tee.buffer.itemsize
+    assert tee.buffer.nbytes <= simulate.REPORT_BUDGET + tee.buffer.itemsize
     if t_end <= 100.0:
         assert every == 1  # the paper's 100 s run is held whole
     dtype = master.record_dtype(checked)

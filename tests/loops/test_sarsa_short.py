@@ -16,7 +16,7 @@ import pytest
 
 from orchestrator import cli
 from orchestrator.cosim import master
-from orchestrator.study import sarsa
+from orchestrator.study import tune as sarsa
 from orchestrator.study.common import PAPER_ASSEMBLY
 
 T1 = "2"

@@ -268,7 +268,8 @@ def test_cli_verb_writes_defaults_only_with_update_defaults(tmp_path, monkeypatc
     target.write_text("untouched")
     monkeypatch.setattr(idf.verb, "DEFAULTS_FILE", target)
     real = idf.identify
-    monkeypatch.setattr(idf.verb, "identify", lambda o: real(o, progress=None, fly=FakeFlyer()))
+    monkeypatch.setattr(idf.verb, "identify",
+                        lambda o, stop=None: real(o, progress=None, fly=FakeFlyer()))
 
     assert cli.main(["identify", "--t1", "1", "--out", str(tmp_path / "a")]) == 0
     assert target.read_text() == "untouched"
@@ -308,7 +309,8 @@ def test_cli_verb_update_defaults_refuses_a_run_that_did_not_converge(tmp_path, 
     target.write_text("untouched")
     monkeypatch.setattr(idf.verb, "DEFAULTS_FILE", target)
     real = idf.identify
-    monkeypatch.setattr(idf.verb, "identify", lambda o: real(o, progress=None, fly=Drifting()))
+    monkeypatch.setattr(idf.verb, "identify",
+                        lambda o, stop=None: real(o, progress=None, fly=Drifting()))
     assert cli.main(["identify", "--t1", "1", "--max-iter", "2", "--out", str(tmp_path / "a"),
                      "--update-defaults"]) == 2
     err = capsys.readouterr().err

@@ -9,8 +9,8 @@ import math
 import numpy as np
 import pytest
 
-from orchestrator.study import sarsa
-from orchestrator.study.sarsa import (
+from orchestrator.study import tune as sarsa
+from orchestrator.study.tune import (
     CHANNELS,
     PAPER_THRESHOLDS,
     AgentState,

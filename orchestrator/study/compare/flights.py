@@ -131,15 +131,16 @@ def attitude_summary(t, errors: Mapping, frac=0.02, floor=SETTLE_FLOOR, window=2
     return out
 
 
-def run_job(job: Job) -> dict:
-    """Fly one comparison run; metrics at full rate, signals decimated (worker side)."""
+def run_job(job: Job, stop=None) -> dict:
+    """Fly one comparison run; metrics at full rate, signals decimated (worker side;
+    ``stop``: the caller's stop object, in-process)."""
     from orchestrator.cosim.master import SimulationError
     from orchestrator.study import metrics
 
     t0 = time.perf_counter()
     failed = None
     try:
-        rec = fly(job.flight)
+        rec = fly(job.flight, stop=stop)
     except SimulationError as e:
         rec, failed = e.result, str(e).splitlines()[0][:300]
     wall = time.perf_counter() - t0

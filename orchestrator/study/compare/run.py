@@ -15,7 +15,7 @@ from orchestrator.study.compare.tables import attitude_rows, baseline_gains_flow
 from orchestrator.study.executor import Executor
 
 
-def fly_all(options: CompareOptions, t_start: float) -> list[dict]:
+def fly_all(options: CompareOptions, t_start: float, stop=None) -> list[dict]:
     """Every flight of :func:`~orchestrator.study.compare.flights.jobs_for` on the
     executor (results in job order, as flown one by one)."""
     jobs = jobs_for(options)
@@ -26,7 +26,7 @@ def fly_all(options: CompareOptions, t_start: float) -> list[dict]:
         log(f"  compare {done}/{total}: {job.flight.label} done "
             f"({time.perf_counter() - t_start:.0f} s)")
 
-    with Executor(workers=options.workers, scheduler=options.scheduler) as ex:
+    with Executor(workers=options.workers, scheduler=options.scheduler, stop=stop) as ex:
         log("compare: flying in this process" if ex.in_process
             else f"compare: flying on {ex.n_workers()} Dask workers")
         results = ex.map(run_job, jobs, progress=progress)
@@ -36,8 +36,9 @@ def fly_all(options: CompareOptions, t_start: float) -> list[dict]:
     return results
 
 
-def compare(options: CompareOptions) -> dict:
-    """Fly every comparison run and write tables, figures and a report under ``options.out``.
+def compare(options: CompareOptions, stop=None) -> dict:
+    """Fly every comparison run and write tables, figures and a report under ``options.out``
+    (``stop``: the caller's stop object, read by every flight in this process).
 
     Returns
     -------
@@ -48,7 +49,7 @@ def compare(options: CompareOptions) -> dict:
     t_start = time.perf_counter()
     out = Path(options.out)
     out.mkdir(parents=True, exist_ok=True)
-    results = fly_all(options, t_start)
+    results = fly_all(options, t_start, stop)
     rows = table2_rows(results)
     gains = baseline_gains_flown(options)
     if gains["stale"]:

@@ -12,7 +12,8 @@ from orchestrator.study.compare.options import CompareOptions
 from orchestrator.study.verbs import add_options, options_from_args
 
 
-def _cmd(args) -> int:
+def cmd_compare(args, stop=None) -> int:
+    """Run ``quadfmu compare``; ``stop``: the CLI's stop object."""
     from orchestrator.study.compare.run import compare
     from orchestrator.study.executor import check_scheduler
     from orchestrator.study.verbs import RESULTS, new_out_dir, usage_error
@@ -23,7 +24,7 @@ def _cmd(args) -> int:
         check_scheduler(opts.scheduler)  # before anything is written
     except ValueError as e:
         return usage_error(str(e))
-    s = compare(opts)
+    s = compare(opts, stop=stop)
     print((out / "table2.md").read_text(encoding="utf-8").split("\n\n")[1])
     print(f"wrote {out}/table2.csv, table2.md, attitude.*, "
           f"{'noise.*, ' if opts.noise else ''}figures, report.md "
@@ -39,4 +40,4 @@ def register(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
     )
     add_options(p, CompareOptions)
-    p.set_defaults(func=_cmd)
+    p.set_defaults(func=cmd_compare)

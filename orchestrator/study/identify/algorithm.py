@@ -146,14 +146,14 @@ def _fmt_diag(G) -> str:
     return " ".join(f"{x:.4f}" for x in np.diag(G))
 
 
-def _fly_job(flight: Flight):
+def _fly_job(flight: Flight, stop=None):
     """One experiment's flight on a worker: its record, or the failure's message (a
-    SimulationError does not survive pickling)."""
+    SimulationError does not survive pickling); ``stop``: the caller's, in-process."""
     from orchestrator.cosim import master
     from orchestrator.study import common
 
     try:
-        return common.fly(flight)
+        return common.fly(flight, stop=stop)
     except master.SimulationError as e:
         return str(e)
 
@@ -239,6 +239,7 @@ def identify(
     options: IdentifyOptions | None = None,
     progress: Callable[[str], None] | None = log,
     fly: Callable[[Flight], np.ndarray] | None = None,
+    stop=None,
 ) -> IdentifyResult:
     """Run Algorithm 1 (docs/experiments.md, Identification).
 
@@ -262,10 +263,12 @@ def identify(
     IdentificationError
         When a flight fails, a regression is impossible, or a G would be refused
         (condition number > 1e6); ``.iterations`` holds the experiments completed.
+
+    ``stop`` (the caller's stop object) is read by every flight in this process.
     """
     options = IdentifyOptions() if options is None else options
     say = progress or (lambda _msg: None)
     if fly is not None:
         return _loop(options, say, fly)
-    with Executor(workers=options.workers, scheduler=options.scheduler) as ex:
+    with Executor(workers=options.workers, scheduler=options.scheduler, stop=stop) as ex:
         return _loop(options, say, _flier(ex))

@@ -83,8 +83,9 @@ def _update_defaults(result, cmd: IdentifyCommand, command: str) -> int:
     return 0
 
 
-def cmd_identify(args) -> int:
-    """Run ``quadfmu identify``; returns the exit code (2 for a usage error)."""
+def cmd_identify(args, stop=None) -> int:
+    """Run ``quadfmu identify``; returns the exit code (2 for a usage error); ``stop``: the
+    CLI's stop object, read by every flight in this process."""
     cmd = options_from_args(IdentifyCommand, args)
     try:
         options = options_from_args(IdentifyOptions, args)
@@ -102,7 +103,7 @@ def cmd_identify(args) -> int:
     out = Path(cmd.out) if cmd.out else new_out_dir(RESULTS, "identify")
     command = command_line(options, cmd.update_defaults, cmd.defaults_file)
     try:
-        result = identify(options)
+        result = identify(options, stop=stop)
     except IdentificationError as e:
         write_partial(e.iterations, out, command, str(e))
         print(f"wrote {out}/iterations.json ({len(e.iterations)} experiment(s))")

@@ -59,12 +59,13 @@ from orchestrator.study.regress.references import (
     run_alone,
     update,
 )
-from orchestrator.study.regress.verb import cmd_regress, register
+from orchestrator.study.regress.verb import RegressOptions, cmd_regress, register, run
 from orchestrator.study.regress.worker import BUNDLED, read_csv, simulate_alone, write_csv
 
 __all__ = [
     "ATOL", "BUNDLED", "CASES", "DATA", "H", "MANIFEST", "REPO", "RTOL", "RUN_PARAMS", "RUNS",
-    "STRIDE", "T_END", "WORKER_SCRIPT", "cases_of", "check_all", "cmd_regress", "compare",
-    "job_for", "load_manifest", "read_csv", "record_inputs", "register", "run_alone",
+    "STRIDE", "T_END", "WORKER_SCRIPT", "RegressOptions", "cases_of", "check_all",
+    "cmd_regress", "compare", "job_for", "load_manifest", "read_csv", "record_inputs",
+    "register", "run", "run_alone",
     "simulate_alone", "update", "write_csv",
 ]

@@ -190,8 +190,10 @@ def check_all(fmus: dict[str, Path], data_dir: Path = DATA, workdir: Path | None
 # -- regenerating (quadfmu regress --update) ---------------------------------------------
 
 
-def record_inputs(fmu_dir: Path, paper: Path) -> dict[str, tuple[list[str], np.ndarray]]:
-    """Closed-loop runs (:data:`RUNS`): FMU name -> (input names, rows at every k*h).
+def record_inputs(fmu_dir: Path, paper: Path, stop=None
+                  ) -> dict[str, tuple[list[str], np.ndarray]]:
+    """Closed-loop runs (:data:`RUNS`): FMU name -> (input names, rows at every k*h);
+    ``stop`` (the caller's stop object) is read by each run.
 
     Under the paper's Gauss-Seidel order (position, attitude, plant, trajectory) every
     component reads at step k exactly the values in record row k of its sources' columns
@@ -211,7 +213,7 @@ def record_inputs(fmu_dir: Path, paper: Path) -> dict[str, tuple[list[str], np.n
         checked = check_assembly(assembly)
         if checked.ordering != "gauss-seidel":
             raise RuntimeError(f"{paper}: the input recording needs Gauss-Seidel")
-        rec = master.run(assembly)
+        rec = master.run(assembly, stop=stop)
         n = checked.n_steps
         for name, (case_run, comp) in CASES.items():
             if case_run != run:
@@ -228,7 +230,7 @@ def record_inputs(fmu_dir: Path, paper: Path) -> dict[str, tuple[list[str], np.n
 
 
 def update(fmu_dir: Path, data_dir: Path = DATA, paper: Path | None = None,
-           workers: int = 2, log=print) -> dict:
+           workers: int = 2, log=print, stop=None) -> dict:
     """Regenerate inputs, references and the manifest (see the module docstring).
 
     Returns
@@ -247,7 +249,7 @@ def update(fmu_dir: Path, data_dir: Path = DATA, paper: Path | None = None,
     data_dir = Path(data_dir)
     data_dir.mkdir(parents=True, exist_ok=True)
     fmu_dir = Path(fmu_dir)
-    tables = record_inputs(fmu_dir, Path(paper or PAPER_ASSEMBLY))
+    tables = record_inputs(fmu_dir, Path(paper or PAPER_ASSEMBLY), stop)
     n = round(T_END / H)
     keep = sorted(set(range(0, n, STRIDE)) | {n - 1})
     manifest = {

@@ -6,3 +6,7 @@ as digest-keyed bytes on the workers), :mod:`.runone` (one run in a worker),
 :mod:`.journal` (runs.csv, runs.parquet), :mod:`.report` (report.md, figures),
 :mod:`.verb` (the command). The executor is :mod:`orchestrator.study.executor`.
 """
+
+from orchestrator.study.sweep.verb import cmd_sweep, register
+
+__all__ = ["cmd_sweep", "register"]

@@ -60,9 +60,10 @@ def build_assembly(spec: RunSpec) -> Assembly:
     return a
 
 
-def fly(spec: RunSpec):
-    """The run's record (raises :class:`orchestrator.cosim.master.SimulationError`)."""
-    return master.run(build_assembly(spec), params=dict(spec.params) or None)
+def fly(spec: RunSpec, stop=None):
+    """The run's record (raises :class:`orchestrator.cosim.master.SimulationError`;
+    :class:`~orchestrator.cosim.master.Interrupted` when ``stop`` stopped it)."""
+    return master.run(build_assembly(spec), params=dict(spec.params) or None, stop=stop)
 
 
 def metrics_of(rec) -> dict:
@@ -71,8 +72,9 @@ def metrics_of(rec) -> dict:
     return {k: float(m[k]) if k in m else math.nan for k in METRICS}
 
 
-def run_one(spec: RunSpec) -> dict:
-    """Fly one run and return its row (see the module docstring)."""
+def run_one(spec: RunSpec, stop=None) -> dict:
+    """Fly one run and return its row (see the module docstring; ``stop``: the caller's
+    stop object when it runs in the caller's process)."""
     t0 = time.perf_counter()
     status, reason, rec = "ok", "", None
     if spec.invalid:  # a sample that is not a finite float: nothing to fly
@@ -80,7 +82,7 @@ def run_one(spec: RunSpec) -> dict:
     else:
         with _lock:
             try:
-                rec = fly(spec)
+                rec = fly(spec, stop)
             except master.SimulationError as exc:
                 status, reason = "failed", " | ".join(str(exc).split("\n"))[:1000] or repr(exc)
     if rec is not None:

@@ -6,6 +6,10 @@ before anything is written), 3 when runs were lost (a scheduler or its connectio
 a worker's FMU cache failing its digest: every finished row kept, the ``--resume``
 command printed), 130 when interrupted (pending runs cancelled, what finished kept,
 written and reported).
+
+The verb's options are the fields of :class:`SweepOptions` (flags, defaults and help
+texts from there; the study file is the one positional argument); :func:`run` does the
+work.
 """
 
 from __future__ import annotations
@@ -16,21 +20,62 @@ import shlex
 import signal
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+import orchestrator.study.sweep.journal as journal
 from orchestrator.cosim.files import atomic_write
 from orchestrator.study.executor import ExecutorOptions, check_scheduler, is_cancelled
-from orchestrator.study.sweep import journal
 from orchestrator.study.sweep.fmucache import max_bytes
 from orchestrator.study.sweep.model import METRICS, StudyError
 from orchestrator.study.sweep.parse import dumps_study, load_study, with_overrides
+from orchestrator.study.verbs import add_options, option, options_from_args
 
-__all__ = ["cmd_sweep", "register"]
+__all__ = ["SweepOptions", "cmd_sweep", "register", "run"]
 
 
 def _err(msg: str) -> int:
     print(f"quadfmu sweep: error: {msg}", file=sys.stderr)
     return 2
+
+
+@dataclass(frozen=True)
+class SweepOptions:
+    """What ``quadfmu sweep`` flies, resumes or replays, and where.
+
+    Attributes
+    ----------
+    out : str
+        The study's folder (``--out DIR``).
+    study : str or None
+        The study file, or a packaged study's name (with ``resume``: default
+        ``DIR/study.toml``).
+    workers, scheduler :
+        A LocalCluster of that many processes (1: this process), or a running scheduler.
+    runs : int or None
+        Keep only the first N draws.
+    fmu_dir : str or None
+    t_end : float or None
+        The flight length, s (overrides the study's).
+    resume : bool
+    replay, run : str or None
+        Re-fly run ``run`` of the study in folder ``replay`` into ``out``.
+    """
+
+    out: str = option(help="output folder DIR", required=True)
+    study: str | None = None
+    workers: int | None = option(None, "LocalCluster worker processes (default: the number "
+                                 "of cores; 1 runs in this process)", type=int)
+    scheduler: str | None = option(None, "address of a running Dask scheduler "
+                                   "(tcp://HOST:PORT, tls://...)")
+    runs: int | None = option(None, "keep only the first N draws", type=int)
+    fmu_dir: str | None = option(None, "folder of the FMUs (default: the assembly's fmu_dir)")
+    t_end: float | None = option(None, "flight length, s", type=float)
+    resume: bool = option(False, "continue the study in DIR (the study must equal "
+                          "DIR/study.toml)")
+    replay: str | None = option(None, "re-fly one run of the study in DIR (with --run) into "
+                                "--out", metavar="DIR")
+    run: str | None = option(None, "run id to replay", metavar="RUN_ID")
 
 
 def register(sub) -> None:
@@ -42,21 +87,7 @@ def register(sub) -> None:
     p.add_argument("study", nargs="?", default=None,
                    help="study file (TOML), or a packaged study's name (robust_table2); "
                         "with --resume, default DIR/study.toml")
-    p.add_argument("--out", required=True, help="output folder DIR")
-    p.add_argument("--workers", type=int, default=None,
-                   help="LocalCluster worker processes (default: the number of cores; "
-                        "1 runs in this process)")
-    p.add_argument("--scheduler", default=None,
-                   help="address of a running Dask scheduler (tcp://HOST:PORT, tls://...)")
-    p.add_argument("--runs", type=int, default=None, help="keep only the first N draws")
-    p.add_argument("--fmu-dir", default=None,
-                   help="folder of the FMUs (default: the assembly's fmu_dir)")
-    p.add_argument("--t-end", type=float, default=None, help="flight length, s")
-    p.add_argument("--resume", action="store_true",
-                   help="continue the study in DIR (the study must equal DIR/study.toml)")
-    p.add_argument("--replay", metavar="DIR", default=None,
-                   help="re-fly one run of the study in DIR (with --run) into --out")
-    p.add_argument("--run", metavar="RUN_ID", default=None, help="run id to replay")
+    add_options(p, SweepOptions)
     p.set_defaults(func=cmd_sweep)
 
 
@@ -93,28 +124,34 @@ def _progress(total: int, initial: int):
                 mininterval=0.5, dynamic_ncols=True)
 
 
-def cmd_sweep(args) -> int:
+def cmd_sweep(args, stop=None) -> int:
+    """Run ``quadfmu sweep`` from its flags (``stop``: the CLI's stop object)."""
+    return run(options_from_args(SweepOptions, args, study=args.study), stop=stop)
+
+
+def run(options: SweepOptions, stop=None) -> int:
     """Run the verb (see the module docstring); returns the exit code.
 
     The output folder is locked first (one writer per folder, docs/cosim.md, Output
-    files): a second ``sweep`` or ``simulate`` into it is refused, naming the process."""
+    files): a second ``sweep`` or ``simulate`` into it is refused, naming the process.
+    ``stop`` (the caller's stop object) is read by the runs flown in this process."""
     from orchestrator.cosim.files import OutputBusy, OutputLock
 
     try:
-        lock = OutputLock(Path(args.out), "sweep").acquire()
+        lock = OutputLock(Path(options.out), "sweep").acquire()
     except OutputBusy as exc:
         return _err(str(exc))
     except OSError as exc:
-        return _err(f"--out {args.out}: cannot write there ({exc.strerror or exc})")
+        return _err(f"--out {options.out}: cannot write there ({exc.strerror or exc})")
     try:
-        return _sweep(args)
+        return _sweep(options, stop)
     finally:
         lock.release()
 
 
-def _sweep(args) -> int:
+def _sweep(args: SweepOptions, stop) -> int:
     if args.replay is not None:
-        return _replay(args)
+        return _replay(args, stop)
     if args.run is not None:
         return _err("--run goes with --replay DIR")
     out = Path(args.out)
@@ -164,7 +201,7 @@ def _sweep(args) -> int:
         return _err(str(exc))
     except ValueError as exc:
         return _err(str(exc))
-    return _execute(plan, options, out, resume=args.resume, rows=rows)
+    return _execute(plan, options, out, resume=args.resume, rows=rows, stop=stop)
 
 
 #: The first line of a study.toml that quadfmu wrote: the study's digest (Plan.digest).
@@ -214,7 +251,7 @@ def _planning(n_variants: int):
 PLAN_PROGRESS_FROM = 50
 
 
-def _execute(plan, options, out: Path, resume: bool, rows: list) -> int:
+def _execute(plan, options, out: Path, resume: bool, rows: list, stop=None) -> int:
     """Fly the runs not in ``rows`` (the journal's finished rows); see the module docstring.
 
     Nothing is written before the executor is up (a LocalCluster started, a scheduler
@@ -240,7 +277,7 @@ def _execute(plan, options, out: Path, resume: bool, rows: list) -> int:
     lost: dict = {}  # reason: count (runs that did not finish, not results)
     bar = jr = None
     try:
-        with Executor(options=options, plugins=[FMUCachePlugin(plan.files)]) as ex:
+        with Executor(options=options, plugins=[FMUCachePlugin(plan.files)], stop=stop) as ex:
             out.mkdir(parents=True, exist_ok=True)
             if not resume:
                 atomic_write(out / "study.toml",
@@ -335,7 +372,7 @@ def _lost_reason(error) -> str:
     return text if len(text) <= 300 else text[:297] + "..."
 
 
-def _replay(args) -> int:
+def _replay(args: SweepOptions, stop=None) -> int:
     from orchestrator.cosim import master, record
     from orchestrator.study import report
     from orchestrator.study.sweep.fmucache import FMUCacheError, install
@@ -369,7 +406,7 @@ def _replay(args) -> int:
     t0 = time.perf_counter()
     failed = None
     try:
-        rec = fly(spec)
+        rec = fly(spec, stop)
     except master.SimulationError as exc:
         failed, rec = exc, exc.result
     except FMUCacheError as exc:

@@ -55,7 +55,7 @@ loop), :mod:`.flight` (flying an assembly), :mod:`.run` (a whole tuning run),
 """
 
 from orchestrator.cosim.files import atomic_write_json
-from orchestrator.study.sarsa.flight import (
+from orchestrator.study.tune.flight import (
     AgentJob,
     FlightEnv,
     mae_degrees,
@@ -65,7 +65,7 @@ from orchestrator.study.sarsa.flight import (
     refly_seeds,
     summarise_spread,
 )
-from orchestrator.study.sarsa.learn import (
+from orchestrator.study.tune.learn import (
     Env,
     agent_step,
     apply_action,
@@ -81,7 +81,7 @@ from orchestrator.study.sarsa.learn import (
     run_agent,
     sarsa_update,
 )
-from orchestrator.study.sarsa.options import (
+from orchestrator.study.tune.options import (
     CHANNELS,
     ERRORS,
     PAPER_GAINS,
@@ -94,9 +94,9 @@ from orchestrator.study.sarsa.options import (
     TuneSettings,
     gain_names,
 )
-from orchestrator.study.sarsa.report import plot_fig8, plot_learning, write_report
-from orchestrator.study.sarsa.run import evaluate, refly_only, tune
-from orchestrator.study.sarsa.state import (
+from orchestrator.study.tune.report import plot_fig8, plot_learning, write_report
+from orchestrator.study.tune.run import evaluate, refly_only, run
+from orchestrator.study.tune.state import (
     JSON_LAYOUT,
     AgentState,
     Baseline,
@@ -107,7 +107,7 @@ from orchestrator.study.sarsa.state import (
     save_agent,
     total,
 )
-from orchestrator.study.sarsa.verb import cmd_tune, register
+from orchestrator.study.tune.verb import cmd_tune, register
 
 __all__ = [
     "CHANNELS", "ERRORS", "JSON_LAYOUT", "PAPER_GAINS", "PAPER_REDUCTION", "PAPER_THRESHOLDS",
@@ -118,6 +118,6 @@ __all__ = [
     "channel_rng", "channel_state", "channel_sums", "cmd_tune", "episode_seed",
     "epsilon_greedy", "evaluate", "final_choice", "gain_names", "load_agent", "mae_degrees",
     "make_env", "new_agent", "original_gains", "plot_fig8", "plot_learning", "progress_line",
-    "qualifies", "reduction", "refly_only", "refly_seeds", "register", "reward", "run_agent",
-    "sarsa_update", "save_agent", "summarise_spread", "total", "tune", "write_report",
+    "qualifies", "reduction", "refly_only", "refly_seeds", "register", "reward", "run", "run_agent",
+    "sarsa_update", "save_agent", "summarise_spread", "total", "write_report",
 ]

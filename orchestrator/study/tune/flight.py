@@ -4,14 +4,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
 from orchestrator.study.common import Flight, build_assembly, fly, log
-from orchestrator.study.sarsa.learn import run_agent
-from orchestrator.study.sarsa.options import (
+from orchestrator.study.tune.learn import run_agent
+from orchestrator.study.tune.options import (
     CHANNELS,
     ERRORS,
     PAPER_GAINS,
@@ -19,7 +19,7 @@ from orchestrator.study.sarsa.options import (
     TuneSettings,
     gain_names,
 )
-from orchestrator.study.sarsa.state import Baseline, channel_sums
+from orchestrator.study.tune.state import Baseline, channel_sums
 
 
 def _roles(assembly):
@@ -59,6 +59,9 @@ class FlightEnv:
         Learn with measurement noise on (a fresh plant seed per episode).
     noise_std, noise_std_rate : float
         Noise levels when ``noise`` is set.
+    stop : StopFlag or None
+        The caller's stop object, read by each flight (set in the caller's process only,
+        :meth:`with_stop`; never pickled to a worker).
     """
 
     flight: Flight
@@ -66,6 +69,17 @@ class FlightEnv:
     noise: bool = False
     noise_std: float = TuneSettings.noise_std
     noise_std_rate: float = TuneSettings.noise_std_rate
+    stop: object = field(default=None, compare=False, repr=False)
+
+    def with_stop(self, stop) -> FlightEnv:
+        """This environment with its flights reading ``stop`` (itself when None)."""
+        return self if stop is None else replace(self, stop=stop)
+
+    def __getstate__(self):  # a stop object stays in its process
+        return {**self.__dict__, "stop": None}
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
 
     @property
     def attitude(self) -> str:
@@ -92,7 +106,7 @@ class FlightEnv:
 
         f = replace(self.flight, params=self.params(gains, seed, noise))
         try:
-            rec = fly(f)
+            rec = fly(f, stop=self.stop)
         except SimulationError as e:
             return f"simulation failed: {e}"
         mae = mae_degrees(rec, self.roles)
@@ -115,19 +129,23 @@ class AgentJob:
     env: FlightEnv
 
 
-def _agent_job(job: AgentJob) -> int:
-    st = run_agent(Path(job.out), job.options, job.baseline, job.index, job.env, progress=log)
+def agent_job(job: AgentJob, stop=None) -> int:
+    """One agent's episodes (a task of the executor; ``stop``: the caller's, in-process)."""
+    st = run_agent(Path(job.out), job.options, job.baseline, job.index,
+                   job.env.with_stop(stop), progress=log)
     return st.episode
 
 
-def _learning_flight_job(item) -> dict | str:
+def learning_flight_job(item, stop=None) -> dict | str:
+    """One flight, noise as learned: ``(env, gains, seed)`` -> MAEs or the failure."""
     env, gains, seed = item
-    return env(gains, seed)
+    return env.with_stop(stop)(gains, seed)
 
 
-def _refly_job(item) -> dict | str:
+def refly_job(item, stop=None) -> dict | str:
+    """One re-flight with noise on: ``(env, gains, seed)`` -> MAEs or the failure."""
     env, gains, seed = item
-    return env.fly(gains, seed=seed, noise=True)
+    return env.with_stop(stop).fly(gains, seed=seed, noise=True)
 
 
 def original_gains(flight: Flight, attitude: str) -> dict[str, float]:

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from orchestrator.study.sarsa.options import CHANNELS, ERRORS, RATE_OF, SarsaOptions, gain_names
-from orchestrator.study.sarsa.state import (
+from orchestrator.study.tune.options import CHANNELS, ERRORS, RATE_OF, SarsaOptions, gain_names
+from orchestrator.study.tune.state import (
     AgentState,
     Baseline,
     channel_rng,

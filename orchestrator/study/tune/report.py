@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write
-from orchestrator.study.sarsa.options import CHANNELS, ERRORS, PAPER_REDUCTION, RATE_OF
-from orchestrator.study.sarsa.state import Baseline
+from orchestrator.study.tune.options import CHANNELS, ERRORS, PAPER_REDUCTION, RATE_OF
+from orchestrator.study.tune.state import Baseline
 
 
 def plot_learning(logs: Sequence[Sequence[Mapping]], baseline: Baseline, path: Path) -> None:

@@ -15,28 +15,28 @@ from orchestrator.cosim.files import atomic_write_json
 from orchestrator.resources import shown
 from orchestrator.study.common import log
 from orchestrator.study.executor import Executor, default_workers
-from orchestrator.study.sarsa.flight import (
+from orchestrator.study.tune.flight import (
     AgentJob,
     FlightEnv,
-    _agent_job,
-    _learning_flight_job,
-    _refly_job,
+    agent_job,
+    learning_flight_job,
     make_env,
     original_gains,
     reduction,
+    refly_job,
     refly_seeds,
     summarise_spread,
 )
-from orchestrator.study.sarsa.learn import episode_seed, final_choice
-from orchestrator.study.sarsa.options import (
+from orchestrator.study.tune.learn import episode_seed, final_choice
+from orchestrator.study.tune.options import (
     CHANNELS,
     PAPER_REDUCTION,
     TUNED_PATH,
     SarsaOptions,
     gain_names,
 )
-from orchestrator.study.sarsa.report import plot_fig8, plot_learning, write_report
-from orchestrator.study.sarsa.state import (
+from orchestrator.study.tune.report import plot_fig8, plot_learning, write_report
+from orchestrator.study.tune.state import (
     JSON_LAYOUT,
     Baseline,
     channel_sums,
@@ -57,7 +57,7 @@ def evaluate(out: Path, env, baseline: Baseline, chosen: Mapping, chosen_from: s
     seeds = refly_seeds(options.seed, settings["refly"])
     items = [(env, g, s) for g in (baseline.gains, tuned) for s in seeds]
     log(f"tune: re-flying the original and the tuned set with noise on, seeds {seeds}")
-    runs = ex.map(_refly_job, items) if items else []
+    runs = ex.map(refly_job, items) if items else []
     n = len(seeds)
     nb, na = runs[:n], runs[n:]
     paired = {}
@@ -91,13 +91,14 @@ def evaluate(out: Path, env, baseline: Baseline, chosen: Mapping, chosen_from: s
 
 
 def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mapping,
-               workers: int | None = None, scheduler: str | None = None) -> dict:
+               workers: int | None = None, scheduler: str | None = None,
+               stop=None) -> dict:
     """No learning: fly the original and a given tuned set (the committed copy by default)
     noise off, then re-fly both with noise on; same report as a tuning run.
 
     The flights run on an :class:`~orchestrator.study.executor.Executor` of ``workers``
     processes (default: one per core, at most 8; 1: in this process) or on the Dask
-    ``scheduler`` given.
+    ``scheduler`` given; ``stop`` is the caller's stop object (flights in this process).
     """
     t_start = time.perf_counter()
     out = Path(out)
@@ -105,8 +106,8 @@ def refly_only(out: Path, options: SarsaOptions, settings: Mapping, tuned: Mappi
     env = make_env(settings)
     gains = original_gains(env.flight, env.attitude)
     seed = episode_seed(options.seed, 0)
-    with Executor(workers=workers or default_workers(), scheduler=scheduler) as ex:
-        runs = ex.map(_learning_flight_job, [(env, gains, seed), (env, dict(tuned), seed)])
+    with Executor(workers=workers or default_workers(), scheduler=scheduler, stop=stop) as ex:
+        runs = ex.map(learning_flight_job, [(env, gains, seed), (env, dict(tuned), seed)])
         for name, r in zip(("original", "tuned"), runs, strict=True):
             if isinstance(r, str):
                 raise RuntimeError(f"the {name} parameters do not fly: {r}")
@@ -176,10 +177,11 @@ def _choose(out: Path, baseline: Baseline, logs: Sequence) -> tuple[dict, str]:
     return chosen, chosen_from
 
 
-def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | None = None,
-         resume: bool = False, update_defaults: bool = False,
-         scheduler: str | None = None) -> dict:
-    """The whole tuning run (also used by the tests); returns the summary dict.
+def run(out: Path, options: SarsaOptions, settings: Mapping, workers: int | None = None,
+        resume: bool = False, update_defaults: bool = False,
+        scheduler: str | None = None, stop=None) -> dict:
+    """The whole tuning run of ``quadfmu tune`` (also used by the tests); returns the
+    summary dict.
 
     Parameters
     ----------
@@ -188,7 +190,7 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
     options : SarsaOptions
     settings : Mapping
         Assembly, FMU folder, T1, base overrides, noise and re-flight settings
-        (:meth:`TuneSettings.to_json <orchestrator.study.sarsa.options.TuneSettings.to_json>`).
+        (:meth:`TuneSettings.to_json <orchestrator.study.tune.options.TuneSettings.to_json>`).
     workers : int, optional
         Processes of the :class:`~orchestrator.study.executor.Executor` that runs the
         agents and the re-flights (default: one per agent, at most the CPU count; 1: in
@@ -200,17 +202,19 @@ def tune(out: Path, options: SarsaOptions, settings: Mapping, workers: int | Non
     scheduler : str, optional
         Address of a running Dask scheduler to run them on instead (its workers must
         see ``out`` and the FMUs at the same paths).
+    stop : StopFlag, optional
+        The caller's stop object, read by every flight in this process.
     """
     t_start = time.perf_counter()
     out = Path(out)
     _open_run(out, options, settings, resume)
     env = make_env(settings)
-    baseline = _original(out, env, options)
+    baseline = _original(out, env.with_stop(stop), options)
 
     workers = min(options.agents, default_workers()) if workers is None else workers
     jobs = [AgentJob(str(out), options, baseline, i, env) for i in range(options.agents)]
-    with Executor(workers=workers, scheduler=scheduler) as ex:
-        ex.map(_agent_job, jobs)
+    with Executor(workers=workers, scheduler=scheduler, stop=stop) as ex:
+        ex.map(agent_job, jobs)
         logs = [load_agent(out, i).log for i in range(options.agents)]
         chosen, chosen_from = _choose(out, baseline, logs)
         summary = evaluate(out, env, baseline, chosen, chosen_from, options, settings, logs,

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write_json
-from orchestrator.study.sarsa.options import CHANNELS, RATE_OF
+from orchestrator.study.tune.options import CHANNELS, RATE_OF
 
 
 def channel_sums(mae: Mapping[str, float]) -> dict[str, float]:

@@ -1,5 +1,5 @@
 """The ``quadfmu tune`` verb: its flags (generated from the options dataclasses of
-:mod:`orchestrator.study.sarsa.options`) and the command."""
+:mod:`orchestrator.study.tune.options`) and the command."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from pathlib import Path
 from orchestrator.cosim.files import atomic_write_json
 from orchestrator.resources import shown, source_tree_refusal
 from orchestrator.study.executor import check_scheduler
-from orchestrator.study.sarsa.options import (
+from orchestrator.study.tune.options import (
     CHANNELS,
     PAPER_REDUCTION,
     RATE_OF,
@@ -19,8 +19,8 @@ from orchestrator.study.sarsa.options import (
     TuneCommand,
     TuneSettings,
 )
-from orchestrator.study.sarsa.run import refly_only, tune
-from orchestrator.study.sarsa.state import JSON_LAYOUT
+from orchestrator.study.tune.run import refly_only, run
+from orchestrator.study.tune.state import JSON_LAYOUT
 from orchestrator.study.verbs import (
     RESULTS,
     add_options,
@@ -86,7 +86,7 @@ def _report(s: dict, cmd: TuneCommand, out: Path) -> None:
         print(f"wrote {shown(TUNED_PATH)}: the copy `quadfmu reproduce` re-flies")
 
 
-def cmd_tune(args) -> int:
+def cmd_tune(args, stop=None) -> int:
     """Run ``quadfmu tune``; returns the exit code (2 for a usage error)."""
     try:
         cmd = options_from_args(TuneCommand, args)
@@ -108,10 +108,10 @@ def cmd_tune(args) -> int:
         if cmd.refly_only:
             committed = json.loads(TUNED_PATH.read_text(encoding="utf-8"))
             s = refly_only(out, options, settings, committed, workers=cmd.workers,
-                           scheduler=cmd.scheduler)
+                           scheduler=cmd.scheduler, stop=stop)
         else:
-            s = tune(out, options, settings, workers=cmd.workers, resume=cmd.resume,
-                     update_defaults=cmd.update_defaults, scheduler=cmd.scheduler)
+            s = run(out, options, settings, workers=cmd.workers, resume=cmd.resume, stop=stop,
+                    update_defaults=cmd.update_defaults, scheduler=cmd.scheduler)
     except (ValueError, RuntimeError, OSError) as e:
         return usage_error(str(e))
     _report(s, cmd, out)

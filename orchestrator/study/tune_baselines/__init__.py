@@ -70,7 +70,7 @@ result under ``--out`` and reports how it differs from the committed gains.
 Modules: :mod:`~orchestrator.study.tune_baselines.options` (the flights, knobs,
 placeholders and settings: the one source of the CLI's defaults and help),
 :mod:`~orchestrator.study.tune_baselines.flights` (scoring one gain set, Nelder–Mead),
-:mod:`~orchestrator.study.tune_baselines.procedure` (:func:`tune`, the three stages),
+:mod:`~orchestrator.study.tune_baselines.procedure` (:func:`run`, the three stages),
 :mod:`~orchestrator.study.tune_baselines.report` (tuning.md, the figure) and
 :mod:`~orchestrator.study.tune_baselines.verb` (the CLI verb).
 """
@@ -101,10 +101,10 @@ from orchestrator.study.tune_baselines.options import (
 )
 from orchestrator.study.tune_baselines.procedure import (
     gains_file_text,
+    run,
     stage_grid,
     stage_nelder_mead,
     stage_select,
-    tune,
     write_gains,
 )
 from orchestrator.study.tune_baselines.report import (
@@ -137,12 +137,12 @@ __all__ = [
     "placeholders",
     "plot_convergence",
     "register",
+    "run",
     "scaled",
     "score",
     "stage_grid",
     "stage_nelder_mead",
     "stage_select",
-    "tune",
     "write_gains",
     "write_report",
 ]

@@ -36,7 +36,7 @@ def score(rec) -> dict:
     return {"J": j, **rms}
 
 
-def _fly_tuning(law, gains, params, t_end, fmu_dir, record=RECORD):
+def _fly_tuning(law, gains, params, t_end, fmu_dir, record=RECORD, stop=None):
     """(record, failure reason or None, time reached) of one tuning-procedure flight."""
     from orchestrator.cosim.master import SimulationError
 
@@ -45,13 +45,13 @@ def _fly_tuning(law, gains, params, t_end, fmu_dir, record=RECORD):
     f = Flight(position=law, attitude="mfismc", params=p, t_end=t_end, fmu_dir=fmu_dir,
                record=tuple(record))
     try:
-        return fly(f), None, t_end
+        return fly(f, stop=stop), None, t_end
     except SimulationError as e:
         rec = e.result
         return rec, str(e).splitlines()[0][:300], float(rec["time"][-1]) if len(rec) else 0.0
 
 
-def check_step(law, gains, fmu_dir) -> dict:
+def check_step(law, gains, fmu_dir, stop=None) -> dict:
     """The stability check: the 1 m hover step of :data:`CHECK_FLIGHT`.
 
     Passed when the flight completes, is within :data:`CHECK_TOL` of the target over its
@@ -65,7 +65,7 @@ def check_step(law, gains, fmu_dir) -> dict:
         (reason or None).
     """
     rec, failed, t_reached = _fly_tuning(law, gains, CHECK_FLIGHT, CHECK_T_END, fmu_dir,
-                                         (*RECORD, "plant.saturated"))
+                                         (*RECORD, "plant.saturated"), stop)
     if failed:
         return {"ok": False, "dist": math.nan, "saturated": -1,
                 "failed": f"check step: {failed}",
@@ -87,7 +87,7 @@ def check_step(law, gains, fmu_dir) -> dict:
     return {**res, "ok": True, "failed": None, "penalty": 0.0}
 
 
-def evaluate(job) -> dict:
+def evaluate(job, stop=None) -> dict:
     """Score one gain set: the stability check, then the tuning flight (module docstring).
 
     Parameters
@@ -102,17 +102,19 @@ def evaluate(job) -> dict:
     dict
         ``J`` (m, or the penalty), ``rms_e*``, ``failed`` (reason or None), ``t_reached``
         (on the tuning flight), ``check`` (the check's result, or None).
+
+    ``stop`` is the caller's stop object (in-process).
     """
     law, gains, t_end, fmu_dir, *rest = job
     with_check = rest[0] if rest else True
     nan = {"rms_ex": math.nan, "rms_ey": math.nan, "rms_ez": math.nan}
     ck = None
     if with_check:
-        ck = check_step(law, gains, fmu_dir)
+        ck = check_step(law, gains, fmu_dir, stop)
         if not ck["ok"]:
             return {"J": ck["penalty"], **nan, "failed": ck["failed"], "t_reached": 0.0,
                     "check": ck}
-    rec, failed, t_reached = _fly_tuning(law, gains, TUNING_FLIGHT, t_end, fmu_dir)
+    rec, failed, t_reached = _fly_tuning(law, gains, TUNING_FLIGHT, t_end, fmu_dir, stop=stop)
     if failed:
         return {"J": PENALTY * (2.0 - t_reached / t_end), **nan, "failed": failed,
                 "t_reached": t_reached, "check": ck}
@@ -146,8 +148,9 @@ def scaled(law: str, s_xy: float, s_z: float) -> dict:
     return gains_from_knobs(law, p, v)
 
 
-def nelder_mead(job) -> dict:
-    """Stage 2 for one baseline (runs in its own process); returns the evaluation history."""
+def nelder_mead(job, stop=None) -> dict:
+    """Stage 2 for one baseline (runs in its own process); returns the evaluation history
+    (``stop``: the caller's stop object, in-process)."""
     from scipy.optimize import minimize
 
     law, start, t_end, fmu_dir, maxfev = job
@@ -167,7 +170,7 @@ def nelder_mead(job) -> dict:
         key = tuple(np.round(x, 12))
         if key not in cache:
             vals = {k.name: float(math.exp(xi)) for k, xi in zip(knobs, x, strict=True)}
-            res = evaluate((law, gains_from_knobs(law, base, vals), t_end, fmu_dir))
+            res = evaluate((law, gains_from_knobs(law, base, vals), t_end, fmu_dir), stop)
             cache[key] = res["J"]
             history.append({"knobs": vals, **res})
             if len(history) % 10 == 0:

@@ -1,4 +1,4 @@
-"""``tune(options)``: the three stages of ``quadfmu tune-baselines`` and the files they write.
+"""``run(options, stop)``: the three stages of ``quadfmu tune-baselines``, the files they write.
 
 Stage 1 (bandwidth grid) and stage 3 (selection and check) fly their gain sets side by
 side on the executor, stage 2 runs one Nelder–Mead search per baseline on a worker each
@@ -32,9 +32,10 @@ from orchestrator.study.tune_baselines.options import (
 from orchestrator.study.tune_baselines.report import plot_convergence, write_report
 
 
-def tune(options: TuneOptions) -> dict:
+def run(options: TuneOptions, stop=None) -> dict:
     """Run the procedure of :mod:`orchestrator.study.tune_baselines`; write results under
-    ``options.out``.
+    ``options.out`` (``stop``: the caller's stop object, read by every flight in this
+    process).
 
     Returns
     -------
@@ -45,7 +46,7 @@ def tune(options: TuneOptions) -> dict:
     t_start = time.perf_counter()
     out = Path(options.out)
     out.mkdir(parents=True, exist_ok=True)
-    with Executor(workers=options.workers, scheduler=options.scheduler) as ex:
+    with Executor(workers=options.workers, scheduler=options.scheduler, stop=stop) as ex:
         grid = stage_grid(ex, options)
         nm = stage_nelder_mead(ex, options, grid)
         gains, summary = stage_select(ex, options, grid, nm)

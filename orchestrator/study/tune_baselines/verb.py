@@ -12,10 +12,11 @@ from orchestrator.study.tune_baselines.options import TuneOptions
 from orchestrator.study.verbs import add_options, options_from_args
 
 
-def _cmd(args) -> int:
+def cmd_tune_baselines(args, stop=None) -> int:
+    """Run ``quadfmu tune-baselines``; ``stop``: the CLI's stop object."""
     from orchestrator.resources import source_tree_refusal
     from orchestrator.study.executor import check_scheduler
-    from orchestrator.study.tune_baselines.procedure import tune
+    from orchestrator.study.tune_baselines.procedure import run
     from orchestrator.study.verbs import RESULTS, new_out_dir, usage_error
 
     out = Path(args.out) if getattr(args, "out", None) else new_out_dir(RESULTS, "tune-baselines")
@@ -29,7 +30,7 @@ def _cmd(args) -> int:
         f"{out}/baseline_gains.json only")
     if refusal:
         return usage_error(refusal)
-    r = tune(opts)
+    r = run(opts, stop=stop)
     for law, s in r["summary"].items():
         print(f"{law}: J {s['J_placeholder']:.6f} -> {s['J_tuned']:.6f} m ({s['choice']})")
     print(f"wrote {out}/tuning.md, tuning.json, baseline_gains.json ({r['wall_time_s']:.0f} s)")
@@ -44,4 +45,4 @@ def register(subparsers) -> None:
         description=__doc__.split("\n\n")[0],
     )
     add_options(p, TuneOptions)
-    p.set_defaults(func=_cmd)
+    p.set_defaults(func=cmd_tune_baselines)
