@@ -95,7 +95,7 @@ def prepare(options: SimulateOptions):
     """Load, swap, override (``--set``) and check the assembly; decide the metrics (before
     the run). Returns ``(checked, metrics plan)``."""
     from orchestrator.cosim import master
-    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.system.load import load_assembly
     from orchestrator.study import report
 
     request = options.request
@@ -123,15 +123,15 @@ def run(options: SimulateOptions, stop=None, streams: list | None = None) -> int
     ``stop`` (a :class:`~orchestrator.cosim.master.StopFlag`) is read once per step;
     ``streams`` receives the CSV stream the run opens (to be closed on a second signal).
     """
-    from orchestrator.cosim import assembly as asm
     from orchestrator.cosim import master
+    from orchestrator.cosim.system.errors import AssemblyError
 
     stop = stop if stop is not None else master.StopFlag()
     if options.request is None:
         options = replace(options, request=master.RunOptions())
     try:
         checked, plan = prepare(options)
-    except (ValueError, OSError, asm.AssemblyError) as e:
+    except (ValueError, OSError, AssemblyError) as e:
         return usage_error(str(e))
     out = Path(options.out) if options.out else new_out_dir(RESULTS, "simulate")
     problem = check_out(out)
@@ -187,13 +187,13 @@ def run_info(options: SimulateOptions, checked, wall, outcome, failed) -> dict:
 
 def _into(options: SimulateOptions, stop, streams: list, checked, plan, out: Path) -> int:
     """The part of the run that writes into ``out`` (it holds the folder's lock)."""
-    from orchestrator.cosim import assembly as asm
     from orchestrator.cosim import master
+    from orchestrator.cosim.system.errors import AssemblyError
     from orchestrator.study import report
 
     try:
         master.check_record_fits(checked, out, keep=False)
-    except asm.AssemblyError as e:
+    except AssemblyError as e:
         return usage_error(str(e))
     if stop.signal:
         return interrupted(stop.signal, checked.t_start)
