@@ -179,3 +179,27 @@ def test_no_module_over_700_lines():
                   if m.startswith("orchestrator")
                   and (n := len(path.read_text().splitlines())) > 700)
     assert not long, "modules over 700 lines:\n" + "\n".join(long)
+
+
+def _private_imports(path: Path) -> list[str]:
+    """``from X import _name`` of a project module X in one file (a private name crossing
+    modules: make it public, or keep the helper where it is used)."""
+    found = []
+    for node in ast.walk(ast.parse(path.read_text())):
+        if isinstance(node, ast.ImportFrom) and (node.level or _resolve(node.module or "")):
+            found += [f"{a.name} from {'.' * node.level}{node.module or ''} at line "
+                      f"{node.lineno}" for a in node.names
+                      if a.name.startswith("_") and not a.name.startswith("__")]
+    return found
+
+
+def test_no_private_name_imported_across_modules():
+    bad = [f"{m}: {imp}" for m, path in sorted(MODULES.items())
+           for imp in _private_imports(path)]
+    assert not bad, "private names imported across modules:\n" + "\n".join(bad)
+
+
+def test_the_private_import_check_sees_one(tmp_path):
+    probe = tmp_path / "probe.py"
+    probe.write_text("from orchestrator.study.verbs import _shown\nfrom . import _x\n")
+    assert len(_private_imports(probe)) == 2

@@ -142,7 +142,8 @@ def experiment_flight(options: IdentifyOptions, index: int, F1=None, G=None) -> 
     )
 
 
-def _fmt_diag(G) -> str:
+def fmt_diag(G) -> str:
+    """The diagonal of G, as the progress lines and the report write it."""
     return " ".join(f"{x:.4f}" for x in np.diag(G))
 
 
@@ -224,7 +225,7 @@ def _loop(options: IdentifyOptions, say: Callable[[str], None],
         done.append(it)
         say(
             f"identify: iteration {index} ({it.controller}): change "
-            f"{'-' if it.change is None else f'{it.change:.3e}'}, G diag {_fmt_diag(it.G)}, "
+            f"{'-' if it.change is None else f'{it.change:.3e}'}, G diag {fmt_diag(it.G)}, "
             f"{it.n_samples} samples ({it.n_saturated} saturated dropped), "
             f"{it.wall_time_s:.1f} s"
         )

@@ -182,7 +182,7 @@ def least_squares(Z, xdot) -> tuple[np.ndarray, np.ndarray]:
     return _frozen(FG[:, :6]), _frozen(FG[:, 6:])
 
 
-def _stack(m) -> np.ndarray:
+def stack_fg(m) -> np.ndarray:
     """[F1 G] (3 x 9) from a (F1, G) pair or a 3 x 9 array."""
     if isinstance(m, tuple | list) and len(m) == 2:
         F1, G = (np.asarray(x, dtype=float) for x in m)
@@ -213,7 +213,7 @@ def relative_change(prev, new) -> float:
     ValueError
         On wrong shapes, or when [F1 G](i+1) is zero.
     """
-    a, b = _stack(prev), _stack(new)
+    a, b = stack_fg(prev), stack_fg(new)
     nb = float(np.linalg.norm(b))
     if nb == 0.0:
         raise ValueError("relative_change: the new [F1 G] is zero, the change is undefined")

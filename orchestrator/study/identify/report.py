@@ -10,9 +10,9 @@ from pathlib import Path
 import numpy as np
 
 from orchestrator.cosim.files import atomic_write, atomic_write_json
-from orchestrator.study.identify.algorithm import IdentifyResult, _fmt_diag
+from orchestrator.study.identify.algorithm import IdentifyResult, fmt_diag
 from orchestrator.study.identify.options import DEFAULTS_FILE, DEFAULTS_RELATIVE
-from orchestrator.study.identify.regression import _stack, check_G, physics_check
+from orchestrator.study.identify.regression import check_G, physics_check, stack_fg
 
 
 def _row_text(row) -> str:
@@ -139,8 +139,8 @@ def summary(result: IdentifyResult, defaults: dict | None = None) -> dict:
         "J": list(o.inertia()),
     }
     if defaults is not None:
-        FG = _stack((result.F1, result.G))
-        D = _stack((defaults["F1"], defaults["G"]))
+        FG = stack_fg((result.F1, result.G))
+        D = stack_fg((defaults["F1"], defaults["G"]))
         Gd = np.asarray(defaults["G"], dtype=float)
         out["vs_defaults"] = {
             "rel_frobenius_FG": float(np.linalg.norm(FG - D) / np.linalg.norm(D)),
@@ -191,7 +191,7 @@ def _convergence_md(result: IdentifyResult, s: dict) -> list[str]:
     for it in result.iterations:
         ch = "-" if it.change is None else f"{it.change:.3e}"
         lines.append(f"| {it.index} | {it.controller} | {ch} | {it.n_samples} | "
-                     f"{it.n_saturated} | {_fmt_diag(it.G)} | {it.cond_G:.3f} | "
+                     f"{it.n_saturated} | {fmt_diag(it.G)} | {it.cond_G:.3f} | "
                      f"{it.wall_time_s:.1f} |")
     return lines
 

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from orchestrator.resources import source_tree_refusal
 from orchestrator.study.executor import check_scheduler
-from orchestrator.study.identify.algorithm import _fmt_diag, identify
+from orchestrator.study.identify.algorithm import fmt_diag, identify
 from orchestrator.study.identify.options import (
     DEFAULTS_FILE,
     DEFAULTS_RELATIVE,
@@ -62,7 +62,7 @@ def _print_result(result, s: dict, out: Path) -> None:
     print(f"wrote {out}/identify.md, identified.json, iterations.json, iterations.png")
     print(f"{'converged' if result.converged else 'NOT converged'} after "
           f"{result.n_iterations} iteration(s), last change {result.final.change:.3e}; "
-          f"G diag {_fmt_diag(result.G)} vs 1/J "
+          f"G diag {fmt_diag(result.G)} vs 1/J "
           f"{' '.join(f'{x:.4f}' for x in ph['reference_diag'])} "
           f"(max diag error {100 * ph['max_abs_diag_rel_error']:.3f} %, max off-diagonal "
           f"{100 * ph['max_offdiag_rel']:.3f} %); {result.wall_time_s:.1f} s")

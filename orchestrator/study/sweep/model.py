@@ -73,11 +73,15 @@ DISTRIBUTIONS = {
 MODES = ("absolute", "factor", "offset")
 POSITIONS = POSITION_KEYS  # the catalogue's keys (orchestrator.fmubuild.catalogue)
 ATTITUDES = ATTITUDE_KEYS
-_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,39}")
-_PARAM = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+(,[0-9]+)*\])?")
-_TOP = ("name", "description", "assembly", "seed", "draws", "t_end", "metrics", "set",
-        "noise", "variants", "uncertain", "nominal", "runs", "fmu_dir")
-_MAX_DRAWS = 10_000_000
+#: a variant's name (part of the run ids)
+NAME_RULE = re.compile(r"[A-Za-z0-9][A-Za-z0-9_-]{0,39}")
+#: a parameter key, ``component.parameter`` with an optional ``[i,j]`` index
+PARAM_RULE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\.[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+(,[0-9]+)*\])?")
+#: the keys a study file may have at its top
+TOP_KEYS = ("name", "description", "assembly", "seed", "draws", "t_end", "metrics", "set",
+            "noise", "variants", "uncertain", "nominal", "runs", "fmu_dir")
+#: the most draws a study may ask for
+MAX_DRAWS = 10_000_000
 
 
 class StudyError(ValueError):
@@ -91,11 +95,12 @@ class StudyError(ValueError):
 
     def __init__(self, file: str, key: str, value: object, rule: str):
         self.file, self.key, self.value, self.rule = file, key, value, rule
-        shown = "(missing)" if value is _MISSING else _show(value)
+        shown = "(missing)" if value is MISSING else _show(value)
         super().__init__(f"{file}: {key} = {shown}: {rule}")
 
 
-_MISSING = object()
+#: what a StudyError shows for a key that is missing
+MISSING = object()
 
 
 def _show(value: object) -> str:

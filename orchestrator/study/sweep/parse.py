@@ -10,18 +10,18 @@ from dataclasses import replace
 from pathlib import Path
 
 from orchestrator.study.sweep.model import (
-    _MAX_DRAWS,
-    _MISSING,
-    _NAME,
-    _PARAM,
-    _TOP,
     ATTITUDES,
     DEFAULT_METRICS,
     DISTRIBUTIONS,
+    MAX_DRAWS,
     METRICS,
+    MISSING,
     MODES,
+    NAME_RULE,
+    PARAM_RULE,
     POSITIONS,
     TABLE2_KEYS,
+    TOP_KEYS,
     Study,
     StudyError,
     Uncertain,
@@ -39,7 +39,7 @@ _LOG_MAX = math.log(sys.float_info.max)
 __all__ = ["dumps_study", "load_study", "parse_study", "with_overrides"]
 
 
-def _check_int(value, file, key, low=0, high=_MAX_DRAWS):
+def _check_int(value, file, key, low=0, high=MAX_DRAWS):
     if isinstance(value, bool) or not isinstance(value, int):
         raise StudyError(file, key, value, "must be an integer")
     if value < low or (high is not None and value > high):
@@ -85,7 +85,7 @@ def _overrides(table, file, where) -> tuple[tuple[str, object], ...]:
         raise StudyError(file, where, table, "must be a table of \"component.parameter\" = value")
     out = []
     for key, value in table.items():
-        if not isinstance(key, str) or not _PARAM.fullmatch(key):
+        if not isinstance(key, str) or not PARAM_RULE.fullmatch(key):
             raise StudyError(file, f"{where}.{key}", value,
                              "the key must be \"component.parameter\"")
         out.append((key, _param_value(value, file, f"{where}.{key}")))
@@ -95,8 +95,8 @@ def _overrides(table, file, where) -> tuple[tuple[str, object], ...]:
 def _parse_variant(i, table, file) -> Variant:
     where = f"variants[{i}]"
     _check_keys(table, ("name", "position", "attitude", "set", "table2"), file, where)
-    name = table.get("name", _MISSING)
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
+    name = table.get("name", MISSING)
+    if not isinstance(name, str) or not NAME_RULE.fullmatch(name):
         raise StudyError(file, f"{where}.name", name,
                          "must be 1-40 letters, digits, '-' or '_', starting alphanumeric")
     for role, choices in (("position", POSITIONS), ("attitude", ATTITUDES)):
@@ -114,14 +114,14 @@ def _parse_uncertain(i, table, file) -> Uncertain:
     where = f"uncertain[{i}]"
     if not isinstance(table, Mapping):
         raise StudyError(file, where, table, "must be a table")
-    dist = table.get("dist", _MISSING)
+    dist = table.get("dist", MISSING)
     if dist not in DISTRIBUTIONS:
         raise StudyError(file, f"{where}.dist", dist,
                          f"must be one of {', '.join(DISTRIBUTIONS)}")
     needed = DISTRIBUTIONS[dist]
     _check_keys(table, ("param", "dist", "mode", *needed), file, where)
-    param = table.get("param", _MISSING)
-    if not isinstance(param, str) or not _PARAM.fullmatch(param):
+    param = table.get("param", MISSING)
+    if not isinstance(param, str) or not PARAM_RULE.fullmatch(param):
         raise StudyError(file, f"{where}.param", param,
                          "must be \"component.parameter\" (or an element \"c.p[i]\")")
     mode = table.get("mode", "absolute")
@@ -130,7 +130,7 @@ def _parse_uncertain(i, table, file) -> Uncertain:
     args = []
     for key in needed:
         if key not in table:
-            raise StudyError(file, f"{where}.{key}", _MISSING, f"dist {dist!r} needs {key!r}")
+            raise StudyError(file, f"{where}.{key}", MISSING, f"dist {dist!r} needs {key!r}")
         value = table[key]
         if key == "values":
             if not isinstance(value, list) or not value:
@@ -176,14 +176,14 @@ def parse_study(data: Mapping, file: str = "<study>", base_dir: str | Path = "."
     ------
     StudyError
     """
-    _check_keys(data, _TOP, file, "")
+    _check_keys(data, TOP_KEYS, file, "")
     name = data.get("name", Path(file).stem)
     if not isinstance(name, str):
         raise StudyError(file, "name", name, "must be a string")
     description = data.get("description", "")
     if not isinstance(description, str):
         raise StudyError(file, "description", description, "must be a string")
-    assembly = data.get("assembly", _MISSING)
+    assembly = data.get("assembly", MISSING)
     if not isinstance(assembly, str) or not assembly:
         raise StudyError(file, "assembly", assembly, "must be the path of an assembly file")
     path = (Path(base_dir) / assembly).resolve()
@@ -215,11 +215,11 @@ def parse_study(data: Mapping, file: str = "<study>", base_dir: str | Path = "."
     noise = data.get("noise", {})
     _check_keys(noise, ("seeds",), file, "noise")
     seeds = noise.get("seeds", [])
-    if not isinstance(seeds, list) or not all(isinstance(s, str) and _PARAM.fullmatch(s)
+    if not isinstance(seeds, list) or not all(isinstance(s, str) and PARAM_RULE.fullmatch(s)
                                               for s in seeds):
         raise StudyError(file, "noise.seeds", seeds,
                          "must be an array of \"component.parameter\" names")
-    variants = data.get("variants", _MISSING)
+    variants = data.get("variants", MISSING)
     if not isinstance(variants, list) or not variants:
         raise StudyError(file, "variants", variants, "must be a non-empty array of tables")
     variants = tuple(_parse_variant(i, t, file) for i, t in enumerate(variants))
@@ -238,8 +238,8 @@ def parse_study(data: Mapping, file: str = "<study>", base_dir: str | Path = "."
             raise StudyError(file, key, p, "names a parameter already made uncertain")
     grid = math.prod(len(u.arg("values")) for u in uncertain if u.dist == "grid")
     has_grid = any(u.dist == "grid" for u in uncertain)
-    if has_grid and grid > _MAX_DRAWS:
-        raise StudyError(file, "uncertain", grid, f"the grid has more than {_MAX_DRAWS} points")
+    if has_grid and grid > MAX_DRAWS:
+        raise StudyError(file, "uncertain", grid, f"the grid has more than {MAX_DRAWS} points")
     if "draws" in data:
         draws = _check_int(data["draws"], file, "draws", 1)
         if has_grid and draws != grid:
