@@ -89,3 +89,19 @@ def test_the_studies_lists_are_the_catalogues():
 def test_a_baseline_must_be_a_position_controller():
     with pytest.raises(ValueError, match="a baseline is a position controller"):
         FmuSpec("AttitudeX", "controller_fmu.attitude_x", "attitude", "x", baseline=True)
+
+
+@pytest.mark.parametrize("key", catalogue.BASELINES)
+def test_every_baseline_has_what_its_studies_read(key):
+    """A baseline (``baseline=True``) is a row of the paper's Table 2 and is tuned by
+    ``tune-baselines``: its paper row, its tuning knobs and placeholders and its committed
+    gains must exist (docs/controllers.md, Adding a position controller)."""
+    from orchestrator.resources import controller_data
+    from orchestrator.study.report import PAPER_TABLE2
+    from orchestrator.study.tune_baselines.options import KNOBS, PLACEHOLDERS
+
+    assert key in PAPER_TABLE2, f"orchestrator/study/report.py: PAPER_TABLE2 has no {key!r}"
+    assert key in KNOBS and key in PLACEHOLDERS, (
+        f"orchestrator/study/tune_baselines/options.py: no KNOBS/PLACEHOLDERS for {key!r}")
+    gains = json.loads(controller_data("baseline_gains.json").read_text())["gains"]
+    assert key in gains, f"src/controller_fmu/data/baseline_gains.json: no gains for {key!r}"
