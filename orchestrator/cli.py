@@ -6,70 +6,8 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from orchestrator.study import VERBS
-from orchestrator.study.common import FMU_DIR
-from orchestrator.study.verbs import usage_error
-
-
-# -- build ------------------------------------------------------------------
-def cmd_build(args, stop=None) -> int:
-    from orchestrator.fmubuild import build, loader
-    from orchestrator.resources import source_tree_refusal
-
-    if args.out is None:
-        refusal = source_tree_refusal("build (into fmus/)", "give --out DIR to build the "
-                                      "FMUs there")
-        if refusal:
-            return usage_error(refusal)
-    out = Path(args.out) if args.out is not None else FMU_DIR
-    try:
-        if args.loader:
-            refusal = source_tree_refusal("build --loader (into orchestrator/fmubuild/loader/)",
-                                          "the loader is recompiled in a checkout only")
-            if refusal:
-                return usage_error(refusal)
-            rec = loader.compile_loader()
-            print(f"compiled {loader.BINARY} ({rec['compiler']}; sha256 "
-                  f"{rec['binary_sha256'][:16]}); commit it with {loader.RECORD.name}")
-        loader.committed_binary()  # refuse a stale loader before building anything
-    except loader.LoaderError as e:
-        print(f"quadfmu build: {e}", file=sys.stderr)
-        return 1
-    paths = build.build_all(out, names=args.only or None,
-                            progress=lambda p: print(f"built {p}"))
-    bad = 0
-    for p in paths:
-        msgs = build.validate(p)
-        if msgs:
-            bad += 1
-            print(f"{p.name}: fmpy validation: {'; '.join(msgs)}", file=sys.stderr)
-    print(f"{len(paths)} FMUs in {out} ({'all validate clean' if not bad else f'{bad} invalid'})")
-    return 1 if bad else 0
-
-
-# -- info -------------------------------------------------------------------
-def cmd_info(args, stop=None) -> int:
-    from orchestrator.cosim.info import describe
-
-    path = Path(args.fmu)
-    if not path.exists() and (FMU_DIR / path).exists():
-        path = FMU_DIR / path
-    if not path.exists() and (FMU_DIR / f"{args.fmu}.fmu").exists():
-        path = FMU_DIR / f"{args.fmu}.fmu"
-    if not path.exists():
-        return usage_error(f"no FMU at {args.fmu} (nor in {FMU_DIR})")
-    if not path.is_file():
-        return usage_error(f"{path}: a folder, not an .fmu file")
-    from orchestrator.cosim.fmu import FMUFormatError
-
-    try:
-        text = describe(path)
-    except (FMUFormatError, OSError) as e:
-        return usage_error(str(e))
-    print(text)
-    return 0
 
 
 def write_failure(verb: str, e: OSError) -> int:
@@ -88,20 +26,6 @@ def make_parser() -> argparse.ArgumentParser:
         description="FMI co-simulation of An, Zhou & Wang (2024): build, simulate, reproduce.",
     )
     sub = p.add_subparsers(dest="verb", required=True)
-
-    b = sub.add_parser("build", help="build every FMU into fmus/ (or --out)")
-    b.add_argument("--out", default=None,
-                   help="output folder (default: fmus/ of the checkout; an installed copy "
-                        "needs --out)")
-    b.add_argument("--only", nargs="*", help="build only these FMUs (by name)")
-    b.add_argument("--loader", action="store_true",
-                   help="first recompile the C loader every FMU's binary starts with "
-                        "(needs a C compiler; docs/hosts.md), then build")
-    b.set_defaults(func=cmd_build)
-
-    i = sub.add_parser("info", help="ports, units, parameters and defaults of an FMU")
-    i.add_argument("fmu", help="path to an .fmu, or a packaged FMU's name (quadfmu fmus)")
-    i.set_defaults(func=cmd_info)
 
     import importlib
 
