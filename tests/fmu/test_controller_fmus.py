@@ -11,12 +11,14 @@ import pytest
 from numpy.testing import assert_allclose
 
 from orchestrator.fmubuild.build import FMUS
+from orchestrator.fmubuild.catalogue import of_role
 from tests.conftest import drive
 from tests.fmu.test_plant_fmu import assert_clean, assert_fails_in_do_step
 
 SPECS = {s.name: s for s in FMUS}
-POSITION = ["PositionASMC", "PositionPID", "PositionBS", "PositionSMC"]
-ATTITUDE = ["AttitudeMFISMC", "AttitudePID"]
+#: every controller of the catalogue (a new one is tested here as soon as it is listed)
+POSITION = [s.name for s in of_role("position")]
+ATTITUDE = [s.name for s in of_role("attitude")]
 H = 1e-3
 
 
@@ -50,7 +52,8 @@ def attitude_inputs(n, seed=0):
     return np.column_stack([sp, meas])
 
 
-CASES = {
+#: parameter sets each controller flies against its law (its defaults at least)
+CASES = {name: [{}] for name in (*POSITION, *ATTITUDE)} | {
     "PositionASMC": [{}, {"preset": 1, "m_nom": 1.2, "seed": 4}],
     "PositionPID": [{}, {"kp_x": 5.0, "m_nom": 1.3}],
     "PositionBS": [{}, {"c1_z": 4.0}],
@@ -145,6 +148,10 @@ BAD_PARAMETER = {
     "AttitudeMFISMC": ("k2_phi", -1.0, "it must be finite and > 0"),
     "AttitudePID": ("kp3_phi", -6.0, "it must be finite and > 0"),
 }
+
+
+def test_every_controller_of_the_catalogue_has_a_refused_parameter():
+    assert sorted(BAD_PARAMETER) == sorted((*POSITION, *ATTITUDE))
 
 
 @pytest.mark.parametrize("name", list(BAD_PARAMETER))
