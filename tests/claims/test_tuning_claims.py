@@ -38,7 +38,7 @@ assert_rounds_to = held_in("docs/experiments.md")
 pytestmark = [pytest.mark.claims, pytest.mark.slow]
 
 T_END = 15.0  # the page: "15 s"
-#: the recorded J and RMS values are rounded to 7 decimals (tune_baselines.tune)
+#: the recorded J and RMS values are rounded to 7 decimals (tune_baselines.run)
 REC_ATOL = 1e-7
 #: the page: law -> (J placeholders, J tuned) [m]
 STATED_J = {"bs": ("0.0642", "0.0602"), "smc": ("0.0614", "0.0463")}

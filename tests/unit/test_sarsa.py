@@ -1,5 +1,5 @@
 """SARSA tuning, the parts that need no FMI (docs/experiments.md, SARSA;
-orchestrator/study/sarsa/)."""
+orchestrator/study/tune/)."""
 
 from __future__ import annotations
 

@@ -194,7 +194,7 @@ class TuneSettings:
             object.__setattr__(self, name, kind(getattr(self, name)))
 
     def to_json(self) -> dict:
-        """The settings as ``config.json`` and :func:`orchestrator.study.tune.run.tune`
+        """The settings as ``config.json`` and :func:`orchestrator.study.tune.run.run`
         take them (``params`` a dict)."""
         return {**asdict(self), "params": dict(self.params)}
 
