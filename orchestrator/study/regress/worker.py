@@ -124,8 +124,9 @@ def _release_at_exit(library: str, unzipdir: str) -> None:
 
     The first pythonfmu library loaded stays loaded until exit, and pythonfmu's exit-time
     destructor then touches freed memory (aborts seen as "corrupted double-linked list";
-    ``orchestrator/cosim/fmu.py`` explains it): calling its exported ``finalizePythonInterpreter``
-    from an atexit handler first avoids that. Then the extraction folder is removed.
+    ``orchestrator/cosim/description/pythonfmu.py`` explains it): calling its exported
+    ``finalizePythonInterpreter`` from an atexit handler first avoids that. Then the
+    extraction folder is removed.
     """
     import ctypes
     import os
