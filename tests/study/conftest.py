@@ -76,16 +76,37 @@ def rows(folder: Path) -> list[dict]:
             for r in table]
 
 
-def same(a: list[dict], b: list[dict]) -> bool:
-    """Equal rows, bit for bit (NaN equals NaN)."""
+def _equal(u, v) -> bool:
+    """Bit for bit, NaN equal to NaN."""
+    return u == v or (isinstance(u, float) and isinstance(v, float)
+                      and math.isnan(u) and math.isnan(v))
+
+
+def _run_of(row: dict, index: int) -> str:
+    return f"run {row['run_id']!r} (row {index})" if "run_id" in row else f"row {index}"
+
+
+def assert_same_rows(a: list[dict], b: list[dict]) -> None:
+    """Equal rows, bit for bit (NaN equals NaN); else an AssertionError naming the run
+    and the column that differ first, with both values, and how many cells differ."""
     if len(a) != len(b):
-        return False
-    for x, y in zip(a, b, strict=True):
+        ids_a = [r.get("run_id") for r in a]
+        ids_b = [r.get("run_id") for r in b]
+        only_a = [i for i in ids_a if i not in ids_b]
+        only_b = [i for i in ids_b if i not in ids_a]
+        raise AssertionError(f"{len(a)} rows against {len(b)}; runs only in the first: "
+                             f"{only_a[:5]}, only in the second: {only_b[:5]}")
+    diffs = []
+    for index, (x, y) in enumerate(zip(a, b, strict=True)):
         if x.keys() != y.keys():
-            return False
-        for k in x:
-            u, v = x[k], y[k]
-            if not (u == v or (isinstance(u, float) and isinstance(v, float)
-                               and math.isnan(u) and math.isnan(v))):
-                return False
-    return True
+            raise AssertionError(
+                f"{_run_of(x, index)}: columns only in the first: "
+                f"{sorted(x.keys() - y.keys())}, only in the second: {sorted(y.keys() - x.keys())}")
+        diffs += [(index, k, x[k], y[k]) for k in x if not _equal(x[k], y[k])]
+    if diffs:
+        index, column, u, v = diffs[0]
+        runs = sorted({str(a[i].get("run_id", i)) for i, *_ in diffs})
+        raise AssertionError(
+            f"{_run_of(a[index], index)}, column {column!r}: {u!r} != {v!r} "
+            f"({len(diffs)} cells differ, in runs {runs[:8]}"
+            f"{' ...' if len(runs) > 8 else ''})")

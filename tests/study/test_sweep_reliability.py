@@ -24,7 +24,7 @@ import pytest
 
 from orchestrator.cli import main
 from orchestrator.study.sweep import fmucache
-from tests.study.conftest import TINY, rows, same, sweep
+from tests.study.conftest import TINY, assert_same_rows, rows, sweep
 
 REPO = Path(__file__).resolve().parents[2]
 FMUS = REPO / "fmus"
@@ -246,7 +246,7 @@ def test_a_torn_last_row_is_the_only_run_flown_again(study_dir, flown, capsys):
     assert main(["sweep", "--out", str(study_dir), "--resume", "--workers", "1"]) == 0
     err = capsys.readouterr().err
     assert "resuming: 5 runs done, 1 to fly" in err
-    assert same(rows(study_dir), rows(flown))
+    assert_same_rows(rows(study_dir), rows(flown))
 
 
 # -- finding 13: samples that are not finite floats -----------------------------------
@@ -593,7 +593,7 @@ def test_a_study_whose_scheduler_dies_exits_3_keeping_every_finished_row(
     full = rows(out)
     assert [r["run_id"] for r in full] == [f"d{d:06d}-{v}" for d in range(8)
                                            for v in ("asmc", "pid")]
-    assert same([r for r in full if r["run_id"] in {k["run_id"] for k in kept}], kept)
+    assert_same_rows([r for r in full if r["run_id"] in {k["run_id"] for k in kept}], kept)
 
 
 def test_a_cache_that_cannot_be_written_ends_the_study_before_anything_is_written(

@@ -15,19 +15,39 @@ from pathlib import Path
 import pytest
 
 from orchestrator.cli import main
-from tests.study.conftest import rows, same, sweep
+from tests.study.conftest import TINY, assert_same_rows, rows, sweep
 
 #: Dask's own command line (``dask scheduler``, ``dask worker``), beside this Python.
 DASK = str(Path(sys.executable).with_name("dask")) if Path(sys.executable).with_name(
     "dask").exists() else (shutil.which("dask") or "dask")
 
 
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
+            if p.is_file()}
+
+
+@pytest.fixture(scope="module")
+def serial_flown(tmp_path_factory):
+    """The tiny study flown once per module in this process (--workers 1), its FMU cache
+    its own; with the bytes of every file it wrote."""
+    base = tmp_path_factory.mktemp("serial")
+    study = base / "tiny.toml"
+    study.write_text(TINY)
+    out = base / "serial"
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("QUADFMU_FMU_CACHE", str(base / "fmu-cache"))
+        assert main(["sweep", str(study), "--out", str(out), "--workers", "1"]) == 0
+    return out, _snapshot(out)
+
+
 @pytest.fixture
-def serial(tiny, tmp_path):
-    """The tiny study flown in this process (--workers 1)."""
-    out = tmp_path / "serial"
-    assert main(["sweep", str(tiny), "--out", str(out), "--workers", "1"]) == 0
-    return out
+def serial(serial_flown):
+    """The serial study's folder; each test that uses it must leave it as it was (the
+    module shares one flight), which is checked after the test."""
+    out, files = serial_flown
+    yield out
+    assert _snapshot(out) == files, f"a test changed the shared serial study in {out}"
 
 
 def test_serial_study_writes_everything(serial):
@@ -93,7 +113,7 @@ def test_local_cluster_gives_the_serial_rows(serial, tiny, tmp_path):
     proc = sweep(tiny, "--out", out, "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     assert "dashboard" in proc.stderr
-    assert same(rows(out), rows(serial))
+    assert_same_rows(rows(out), rows(serial))
 
 
 @pytest.fixture
@@ -140,7 +160,7 @@ def test_scheduler_and_separate_workers_give_the_serial_rows(serial, tiny, tmp_p
     proc = sweep(tiny, "--out", out, "--scheduler", scheduler)
     assert proc.returncode == 0, proc.stderr
     assert "2 Dask workers" in proc.stderr
-    assert same(rows(out), rows(serial))
+    assert_same_rows(rows(out), rows(serial))
 
 
 @pytest.mark.slow
@@ -173,5 +193,5 @@ def test_interrupted_then_resumed_gives_the_same_rows(tiny, tmp_path):
     assert again.returncode == 0, again.stderr
     full = tmp_path / "full"
     assert main(["sweep", str(study), "--out", str(full), "--workers", "1"]) == 0
-    assert same(rows(out), rows(full))
-    assert same(kept, [r for r in rows(full) if r["run_id"] in {k["run_id"] for k in kept}])
+    assert_same_rows(rows(out), rows(full))
+    assert_same_rows(kept, [r for r in rows(full) if r["run_id"] in {k["run_id"] for k in kept}])
