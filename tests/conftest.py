@@ -2,11 +2,15 @@
 
 from __future__ import annotations
 
+import fcntl
+import hashlib
 import json
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -31,14 +35,74 @@ DRIVER = REPO / "tests" / "fmu" / "fmu_driver.py"
 DATA = REPO / "tests" / "data"
 
 
-@pytest.fixture(scope="session")
-def built_fmus(tmp_path_factory) -> dict:
-    """Every available FMU built from the working tree into a temp folder: name -> path."""
-    from orchestrator.fmubuild import build
+def shared_root(tmp_path_factory) -> Path:
+    """The temporary folder every test process of this session shares: under xdist each
+    worker's basetemp is ``popen-gwN`` inside the session's folder, its parent."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
 
-    out = tmp_path_factory.mktemp("fmus")
-    paths = build.build_all(out)
-    return {p.stem: p for p in paths}
+
+def _sources_key() -> str:
+    """A digest of what the FMUs are built from (src/ and the build code)."""
+    digest = hashlib.sha256()
+    for root in (REPO / "src", REPO / "orchestrator" / "fmubuild"):
+        for path in sorted(root.rglob("*")):
+            if path.is_file() and "__pycache__" not in path.parts:
+                digest.update(str(path.relative_to(REPO)).encode() + b"\0" + path.read_bytes())
+    return digest.hexdigest()[:16]
+
+
+def once_per_session(tmp_path_factory, name: str, make) -> Path:
+    """``make(folder)`` once for all test processes of the session, under a file lock:
+    the first process to come makes ``folder`` (``shared_root/name``), the others wait
+    for it and reuse it. A ``make`` that failed leaves no folder, so each process that
+    asks again tries again (and fails with its own message)."""
+    root = shared_root(tmp_path_factory)
+    folder = root / name
+    with open(root / f"{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not folder.is_dir():
+            work = root / f"{name}.partial"
+            shutil.rmtree(work, ignore_errors=True)
+            work.mkdir()
+            make(work)
+            work.rename(folder)
+    return folder
+
+
+@dataclass(frozen=True)
+class Build:
+    """``quadfmu build --out folder`` of the working tree: the folder and what it said."""
+
+    folder: Path
+    stdout: str
+    stderr: str
+
+
+@pytest.fixture(scope="session")
+def quadfmu_build(tmp_path_factory) -> Build:
+    """Every FMU built from the working tree by ``quadfmu build`` in a real subprocess,
+    once per session for all test processes (keyed by the sources' digest). Tests read
+    the folder and never write into it (copy an FMU out to change it)."""
+
+    def make(work: Path) -> None:
+        out = work / "fmus"
+        proc = subprocess.run([sys.executable, "-m", "orchestrator.cli", "build", "--out",
+                               str(out)], capture_output=True, text=True, cwd=REPO,
+                              timeout=900)
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        (work / "stdout.txt").write_text(proc.stdout)
+        (work / "stderr.txt").write_text(proc.stderr)
+
+    folder = once_per_session(tmp_path_factory, f"quadfmu-build-{_sources_key()}", make)
+    return Build(folder / "fmus", (folder / "stdout.txt").read_text(),
+                 (folder / "stderr.txt").read_text())
+
+
+@pytest.fixture(scope="session")
+def built_fmus(quadfmu_build) -> dict:
+    """Every available FMU built from the working tree into a temp folder: name -> path."""
+    return {p.stem: p for p in sorted(quadfmu_build.folder.glob("*.fmu"))}
 
 
 def drive(fmu: Path, job: dict, tmp: Path, timeout: float = 300) -> dict:

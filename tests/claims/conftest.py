@@ -77,10 +77,8 @@ def quadfmu(*args, cwd: Path = REPO, timeout: float = 900) -> subprocess.Complet
 
 
 @pytest.fixture(scope="session")
-def claims_fmus(tmp_path_factory) -> Path:
-    """The FMUs built from the working tree by ``quadfmu build`` (once per session)."""
-    out = tmp_path_factory.mktemp("claims_fmus")
-    proc = quadfmu("build", "--out", out)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out
+def claims_fmus(quadfmu_build) -> Path:
+    """The FMUs built from the working tree by ``quadfmu build`` (once per session, shared
+    by every test process: tests/conftest.py)."""
+    return quadfmu_build.folder
 

@@ -22,12 +22,13 @@ def quadfmu(*args, timeout=600):
 
 
 @pytest.fixture(scope="module")
-def fmu_dir(tmp_path_factory):
-    out = tmp_path_factory.mktemp("cli_fmus")
-    proc = quadfmu("build", "--out", out)
-    assert proc.returncode == 0, proc.stderr
-    assert "8 FMUs" in proc.stdout and "all validate clean" in proc.stdout
-    return out
+def fmu_dir(quadfmu_build):
+    """The session's ``quadfmu build --out`` (a real subprocess, tests/conftest.py)."""
+    return quadfmu_build.folder
+
+
+def test_build_says_what_it_built(quadfmu_build):
+    assert "8 FMUs" in quadfmu_build.stdout and "all validate clean" in quadfmu_build.stdout
 
 
 def test_build_writes_every_fmu_identical_to_committed(fmu_dir):
