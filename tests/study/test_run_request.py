@@ -117,3 +117,12 @@ def test_the_in_process_executor_hands_the_stop_to_each_task():
     assert got.value.signal == 15
     with Executor(workers=1) as ex:  # no stop object: the task is called as fn(item)
         assert ex.map(_seen, [4]) == [(4, None)]
+
+
+def test_dt_warns_a_python_caller_of_the_cli(capsys):
+    from orchestrator.cli import make_parser
+
+    with pytest.warns(DeprecationWarning, match="--dt is deprecated: use --step"):
+        args = make_parser().parse_args(["export-ssp", "--dt", "0.004", "--out", "x.ssp"])
+    assert args.step == 0.004
+    assert "quadfmu: --dt is deprecated: use --step" in capsys.readouterr().err
