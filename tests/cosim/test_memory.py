@@ -13,7 +13,8 @@ What used to grow with a run's length, each held here:
 
 The peak of a whole run is measured by ``python bench/bench_memory.py run 1000`` (a
 benchmark, not a test); the slow test below bounds a 150 s run, whose report is already
-thinned (every 2nd row), by the issue's 300 MB.
+thinned (every 2nd row), by :data:`PEAK_150S_MB`, a bound the CSV regression breaks
+(the issue's budget was 300 MB, which a 150 s run meets with the regression too).
 """
 
 from __future__ import annotations
@@ -170,11 +171,19 @@ def test_report_record_is_allocated_once_and_capped(t_end):
     assert_array_equal(tee.record()["time"], np.arange(0, done, every))
 
 
+#: Peak RSS bound of ``quadfmu simulate --t-end 150``, MB. Measured on the 2-core machine
+#: (``python -c bench_memory.PEAK_LAUNCHER simulate --t-end 150``, twice each): 187 MB
+#: as shipped; 226 MB with the CSV formatted a whole chunk at a time (``record._PIECE``
+#: set to the chunk, the regression the module docstring names). The bound sits between,
+#: about 18 MB from each: RSS peaks here are reproducible to under 1 MB.
+PEAK_150S_MB = 205.0
+
+
 @pytest.mark.slow
 @pytest.mark.skipif(not HAVE_FMUS, reason="fmus/ not built")
 def test_peak_memory_of_a_150s_run(tmp_path):
     """``quadfmu simulate --t-end 150`` (150,001 rows, 167 MB of CSV): peak RSS under
-    the issue's 300 MB (measured: 160-170 MB; a 1,000 s run 182-185 MB)."""
+    :data:`PEAK_150S_MB` (a 1,000 s run: 182-185 MB when last measured)."""
     out = tmp_path / "out"
     sys.path.insert(0, str(REPO / "bench"))
     from bench_memory import PEAK_LAUNCHER  # the child's own VmHWM, not wait4's figure
@@ -187,4 +196,6 @@ def test_peak_memory_of_a_150s_run(tmp_path):
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["report_every_nth_row"] == 2  # the thinned path, as a longer run
     assert metrics["n_rows_written"] == 150_001
-    assert peak_mb < 300.0, f"peak RSS {peak_mb:.0f} MB"
+    assert peak_mb < PEAK_150S_MB, (
+        f"peak RSS {peak_mb:.0f} MB, over {PEAK_150S_MB:.0f} MB (shipped: 187 MB; formatting "
+        "the CSV a whole chunk at a time: 226 MB)")
