@@ -10,10 +10,12 @@ from __future__ import annotations
 
 import shutil
 import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 from orchestrator import resources
 from orchestrator.cosim.files import atomic_write_with
+from orchestrator.study.verbs import add_options, option, options_from_args
 
 
 def _rows() -> list[tuple[str, str, str, int, str]]:
@@ -38,9 +40,36 @@ def _names(kind: str, suffix: str) -> str:
     return ", ".join(names) or "none"
 
 
+@dataclass(frozen=True)
+class FmusOptions:
+    """What ``quadfmu fmus`` does: list the packaged FMUs (default), print their paths, or
+    copy them into a folder.
+
+    Attributes
+    ----------
+    copy : str or None
+        Copy every packaged FMU into this folder (made if needed).
+    force : bool
+        With ``copy``: replace FMU files already there.
+    paths : bool
+        Print only the FMU files' paths, one a line.
+    """
+
+    copy: str | None = option(None, "copy every packaged FMU into DIR (made if needed)",
+                              metavar="DIR")
+    force: bool = option(False, "with --copy: replace FMU files already in DIR")
+    paths: bool = option(False, "print only the FMU files' paths, one a line (for scripts)")
+
+
 def cmd_fmus(args, stop=None) -> int:
-    """List the packaged FMUs, or copy them (``--copy DIR``); returns the exit code."""
+    """Run ``quadfmu fmus`` from its flags."""
+    return run(options_from_args(FmusOptions, args), stop=stop)
+
+
+def run(options: FmusOptions, stop=None) -> int:
+    """List the packaged FMUs, or copy them (``copy``); returns the exit code."""
     from orchestrator.study.verbs import usage_error
+
 
     folder = resources.fmu_dir()
     found = resources.packaged_fmus()
@@ -48,18 +77,18 @@ def cmd_fmus(args, stop=None) -> int:
         print(f"quadfmu fmus: no FMUs in {folder}: this quadfmu is incomplete (reinstall "
               "it, or `quadfmu build` in a checkout)", file=sys.stderr)
         return 1
-    if args.paths:
+    if options.paths:
         for path in found.values():
             print(path)
         return 0
-    if args.copy is not None:
-        out = Path(args.copy)
+    if options.copy is not None:
+        out = Path(options.copy)
         if out.exists() and not out.is_dir():
             return usage_error(f"--copy {out}: a file, not a folder")
         if out.resolve() == folder.resolve():
             return usage_error(f"--copy {out}: that is where the FMUs are")
         clash = [p.name for p in found.values() if (out / p.name).exists()]
-        if clash and not args.force:
+        if clash and not options.force:
             return usage_error(f"--copy {out}: already holds {', '.join(clash)}; give "
                                "--force to replace them")
         out.mkdir(parents=True, exist_ok=True)
@@ -83,10 +112,5 @@ def register(subparsers) -> None:
     p = subparsers.add_parser(
         "fmus", help="list the FMUs this quadfmu carries, or copy them to a folder",
         description=__doc__.split("\n\n")[0])
-    p.add_argument("--copy", metavar="DIR", default=None,
-                   help="copy every packaged FMU into DIR (made if needed)")
-    p.add_argument("--force", action="store_true",
-                   help="with --copy: replace FMU files already in DIR")
-    p.add_argument("--paths", action="store_true",
-                   help="print only the FMU files' paths, one a line (for scripts)")
+    add_options(p, FmusOptions)
     p.set_defaults(func=cmd_fmus)
