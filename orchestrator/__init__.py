@@ -14,8 +14,7 @@
 import importlib
 
 #: short names kept for the Python API (``from orchestrator import master``)
-_ALIASES = {"master": "orchestrator.cosim.master", "record": "orchestrator.cosim.record",
-            "assembly": "orchestrator.cosim.assembly"}
+_ALIASES = {"master": "orchestrator.cosim.master", "record": "orchestrator.cosim.record"}
 
 
 def __getattr__(name):

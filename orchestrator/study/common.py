@@ -97,7 +97,7 @@ def role_ports(role: str) -> tuple[tuple[str, ...], tuple[str, ...], dict]:
     in declaration order), not from ``controller_fmu``: this process must not import the
     packages bundled into the FMUs (docs/tools.md, Shared interpreter).
     """
-    from orchestrator.cosim.fmu import fmu_info
+    from orchestrator.cosim.description.model import fmu_info
     from orchestrator.fmubuild.catalogue import FMUS
 
     infos = [fmu_info(FMU_DIR / s.file_name) for s in FMUS if s.role == role]
@@ -120,7 +120,7 @@ def check_role_fmu(role: str, path: str | Path, flag: str | None = None) -> Path
     each output a Real output, and a declared unit, if any, the role's. The message names
     the flag, the file and every port that is missing or wrong. Nothing is instantiated.
     """
-    from orchestrator.cosim.fmu import FMUFormatError, fmu_info
+    from orchestrator.cosim.description.model import FMUFormatError, fmu_info
 
     flag = flag or f"--{role}"
     p = Path(path).expanduser()

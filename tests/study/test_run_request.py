@@ -39,7 +39,7 @@ def quadfmu(*args, timeout=300):
 @needs_fmus
 @pytest.mark.parametrize("flag", ["--step", "--dt"])
 def test_step_and_its_deprecated_alias_set_the_step(tmp_path, flag):
-    from orchestrator.cosim.load import load_assembly
+    from orchestrator.cosim.system.load import load_assembly
 
     proc = quadfmu("export-ssp", flag, "0.002", "--out", tmp_path / "x.ssp")
     assert proc.returncode == 0, proc.stderr[-2000:]

@@ -243,7 +243,7 @@ def update(fmu_dir: Path, data_dir: Path = DATA, paper: Path | None = None,
 
     import fmpy
 
-    from orchestrator.cosim.fmu import fmu_info
+    from orchestrator.cosim.description.model import fmu_info
     from orchestrator.study.common import PAPER_ASSEMBLY
 
     data_dir = Path(data_dir)

@@ -23,8 +23,8 @@ never removes an entry in use. Entries of the running study are never pruned, ev
 when they alone exceed the bound.
 
 A file, once verified, is not rewritten: the master's extraction cache (keyed by path,
-size and mtime in :func:`orchestrator.cosim.fmu.extract_fmu`) then extracts each FMU once
-per worker process and reuses it for every later run in that process.
+size and mtime in :func:`orchestrator.cosim.description.extraction.extract_fmu`) then
+extracts each FMU once per worker process and reuses it for every later run in that process.
 """
 
 from __future__ import annotations

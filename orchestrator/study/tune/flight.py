@@ -150,7 +150,7 @@ def refly_job(item, stop=None) -> dict | str:
 
 def original_gains(flight: Flight, attitude: str) -> dict[str, float]:
     """k1 and τ the attitude component flies with: override, else assembly, else FMU start."""
-    from orchestrator.cosim.fmu import fmu_info
+    from orchestrator.cosim.description.model import fmu_info
 
     a = build_assembly(flight)
     comp = a.component(attitude)
