@@ -194,13 +194,33 @@ def test_time_is_on_the_integer_grid(fmus):
     assert set(r["s.dt_last"][1:].tolist()) == {h}
 
 
+def test_dt_is_a_deprecated_alias_of_step(fmus):
+    """``dt=`` still works on RunOptions and run, with a DeprecationWarning; the record is
+    the one ``step=`` gives; both given and different is refused."""
+    from orchestrator.cosim.master import RunOptions
+
+    asm = chain(fmus, n=4, h=0.1)
+    with pytest.warns(DeprecationWarning, match=r"RunOptions\(dt=\.\.\.\) is deprecated"):
+        options = RunOptions(t_end=0.3, dt=0.05)
+    assert options.step == 0.05
+    with pytest.warns(DeprecationWarning, match=r"RunOptions\.dt is deprecated"):
+        assert options.dt == 0.05
+    with pytest.warns(DeprecationWarning, match=r"run\(dt=\.\.\.\) is deprecated"):
+        old = run(asm, t_end=0.3, dt=0.05)
+    new = run(asm, t_end=0.3, step=0.05)
+    assert len(new) == 7 and old.tobytes() == new.tobytes()
+    with pytest.raises(TypeError, match="step=0.1 and its deprecated alias dt=0.05 differ"), \
+            pytest.warns(DeprecationWarning):
+        RunOptions(step=0.1, dt=0.05)
+
+
 def test_t_end_must_be_a_multiple_of_the_step(fmus):
     asm = chain(fmus)
     with pytest.raises(AssemblyError, match="not a positive integer multiple"):
         run(asm, t_end=0.85)
     with pytest.raises(AssemblyError, match="not a positive integer multiple"):
         run(asm, t_end=0.0)
-    r = run(asm, t_end=0.3, dt=0.1)  # 0.3/0.1 = 2.9999999999999996: within 1e-9
+    r = run(asm, t_end=0.3, step=0.1)  # 0.3/0.1 = 2.9999999999999996: within 1e-9
     assert len(r) == 4 and r["time"][-1] == 3 * 0.1
 
 

@@ -123,7 +123,7 @@ def test_every_fmu_has_a_parameter_that_matters(paper, ours):
         mine = {k: v for k, v in PARAMS.items() if k.startswith(comp.name + ".")}
         assert mine, f"no non-default parameter for {comp.name}"
         others = {k: v for k, v in PARAMS.items() if k not in mine}
-        rec = master.run(base.with_parameters(others), t_end=short, dt=H, ordering="jacobi",
+        rec = master.run(base.with_parameters(others), t_end=short, step=H, ordering="jacobi",
                          record=["plant.x", "plant.y", "plant.z", "plant.phi", "plant.theta",
                                  "plant.psi"])
         diff = max(np.max(np.abs(rec[f"plant.{n}"] - ours[f"plant.{n}"][:rows]))
